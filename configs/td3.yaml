@@ -1,0 +1,16 @@
+# TD3 agent (SPEC §7; Fujimoto et al. 2018), with the paper's hyper-parameters
+# (reference/paper.tex, "Experiments"). Every key is a field of uavjax.agents.AgentConfig.
+algo: td3                 # td3 or ddpg
+actor_lr: 1.0e-3          # Adam learning rate of the actor (paper: 0.001)
+critic_lr: 1.0e-4         # Adam learning rate of the critics (paper: 0.0001)
+gamma: 0.98               # discount factor (paper)
+tau: 0.02                 # soft target update rate θ' ← τθ + (1−τ)θ' (paper's ε = 0.02)
+batch_size: 256           # minibatch per gradient update (paper)
+policy_delay: 2           # critic updates per actor and target update (TD3)
+target_noise: 0.2         # std of the target-policy smoothing noise N(0, σ) (TD3)
+target_noise_clip: 0.5    # smoothing noise clipped to ±c (TD3)
+explore_noise: 0.25       # exploration noise U(−0.25, 0.25) added to actions (paper)
+num_critics: 2            # twin critics; the TD target takes their minimum (TD3)
+actor_hidden: [256, 256, 256, 256]    # actor: 4 × 256 ReLU → tanh (SPEC §7)
+critic_hidden: [256, 256, 256, 128]   # each critic: (256, 256, 256, 128) ReLU → 1 (SPEC §7)
+max_grad_norm: null       # global-norm gradient clipping; null = off (paper: none)

@@ -1,0 +1,288 @@
+"""DDPG and TD3 as one set of pure functions over Flax networks and optax.
+
+DDPG is TD3 with one critic, no target-policy smoothing and policy delay 1 (STYLE.md), so
+both come from :func:`make_agent`; only the :class:`AgentConfig` differs
+(``configs/ddpg.yaml``, ``configs/td3.yaml``).
+
+One update (Fujimoto et al. 2018, Algorithm 1 and the authors' reference ``TD3.py``), with
+``k`` the 1-based index of this update:
+
+1. ``a' = clip(actor_target(s') + clip(N(0, σ), -c, c), -1, 1)`` (σ = 0 for DDPG);
+2. ``y = r + γ (1 - done) min_i Q'_i(s', a')`` — ``done`` is terminal only, so time-outs
+   bootstrap (see :class:`uavjax.replay.Transition`);
+3. critic step on ``Σ_i mean_batch (Q_i(s, a) - y)²``;
+4. if ``k % policy_delay == 0``: actor step on ``-mean Q_1(s, actor(s))`` using the
+   critic *just updated* in 3, then soft updates ``θ' ← τ θ + (1 - τ) θ'`` of the actor
+   target **and** the critic target. As in the reference implementation both targets move
+   on the delayed schedule (with delay 1, i.e. DDPG, on every update).
+
+The delayed branch is a ``lax.cond`` on the traced counter, so one compiled function serves
+every step.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Mapping
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+
+from uavjax import config as config_lib
+from uavjax.config import ConfigError, bounded
+from uavjax.networks import Actor, CriticEnsemble
+from uavjax.replay import ReplayState, Transition, replay_sample
+
+ALGOS = ("td3", "ddpg")
+
+Params = Any
+Metrics = dict[str, jax.Array]
+
+
+@dataclasses.dataclass(frozen=True)
+class AgentConfig:
+    """Hyper-parameters of DDPG / TD3 (defaults: TD3 with the paper's values, SPEC §7)."""
+
+    algo: str = bounded("td3", choices=ALGOS, doc="td3 or ddpg")
+    actor_lr: float = bounded(1e-3, 0.0, lo_open=True, doc="Adam learning rate, actor")
+    critic_lr: float = bounded(1e-4, 0.0, lo_open=True, doc="Adam learning rate, critic")
+    gamma: float = bounded(0.98, 0.0, 1.0, doc="discount factor")
+    tau: float = bounded(0.02, 0.0, 1.0, lo_open=True, doc="soft target update rate")
+    batch_size: int = bounded(256, 1, doc="minibatch size per update")
+    policy_delay: int = bounded(2, 1, doc="critic updates per actor/target update")
+    target_noise: float = bounded(0.2, 0.0, doc="std of target-policy smoothing noise")
+    target_noise_clip: float = bounded(0.5, 0.0, doc="clip of the smoothing noise")
+    explore_noise: float = bounded(0.25, 0.0, doc="half-width of uniform exploration")
+    num_critics: int = bounded(2, 1, 16, doc="critics in the ensemble")
+    actor_hidden: tuple[int, ...] = bounded((256,) * 4, 1, doc="actor hidden widths")
+    critic_hidden: tuple[int, ...] = bounded((256, 256, 256, 128), 1,
+                                             doc="critic hidden widths")
+    max_grad_norm: float | None = bounded(None, 0.0, lo_open=True,
+                                          doc="global-norm gradient clip; null = off")
+
+    def __post_init__(self):
+        if self.algo == "ddpg":
+            # DDPG is exactly TD3 with these three settings; anything else is a TD3 variant
+            # and should say so (algo: td3) rather than be logged as DDPG.
+            for key, want in (("num_critics", 1), ("policy_delay", 1),
+                              ("target_noise", 0.0)):
+                if getattr(self, key) != want:
+                    raise ConfigError(
+                        f"{key}: ddpg requires {want}, got {getattr(self, key)!r} "
+                        "(use algo: td3 for DDPG variants)")
+        if not self.actor_hidden:
+            raise ConfigError("actor_hidden: needs at least one layer")
+        if not self.critic_hidden:
+            raise ConfigError("critic_hidden: needs at least one layer")
+
+
+def agent_config(algo: str, overrides: Mapping[str, Any] | None = None) -> AgentConfig:
+    """The preset ``configs/<algo>.yaml`` with ``overrides`` applied, validated.
+
+    Args:
+      algo: ``"td3"`` or ``"ddpg"``.
+      overrides: field → value, e.g. ``{"batch_size": 128}``.
+
+    Raises:
+      ConfigError: for an unknown algo, an unknown key or a bad value (names the key).
+    """
+    if algo not in ALGOS:
+        raise ConfigError(f"algo: {algo!r} is not one of {list(ALGOS)}")
+    data = config_lib.load_yaml(config_lib.CONFIG_DIR / f"{algo}.yaml")
+    data = config_lib.merge(data, dict(overrides or {}))
+    return config_lib.from_dict(AgentConfig, data)
+
+
+@struct.dataclass
+class AgentState:
+    """Everything an agent learns; a pytree (checkpoint it, vmap it over seeds).
+
+    Attributes:
+      actor_params: Flax variables of the actor (``{"params": ...}``).
+      critic_params: Flax variables of the critic ensemble, leaves ``[num_critics, ...]``.
+      actor_target: target copy of ``actor_params``.
+      critic_target: target copy of ``critic_params``.
+      actor_opt: optax state of the actor optimiser.
+      critic_opt: optax state of the critic optimiser.
+      step: ``[]`` int32, number of updates done so far.
+    """
+
+    actor_params: Params
+    critic_params: Params
+    actor_target: Params
+    critic_target: Params
+    actor_opt: optax.OptState
+    critic_opt: optax.OptState
+    step: jax.Array
+
+
+class Agent(NamedTuple):
+    """Pure functions of one DDPG/TD3 agent (none is jitted; jit or scan them yourself).
+
+    Attributes:
+      init: ``(key) -> AgentState``.
+      act: ``(actor_params, obs [..., obs_dim]) -> action [..., action_dim]``,
+        deterministic, in ``[-1, 1]``.
+      explore: ``(actor_params, obs, key) -> action``: ``act`` plus
+        ``U(-explore_noise, explore_noise)`` per component, clipped to ``[-1, 1]``.
+      update: ``(state, batch: Transition [batch], key) -> (state, metrics)``; ``key``
+        draws only the target-smoothing noise, as ``jax.random.normal(key, [batch,
+        action_dim])``.
+      update_many: ``(state, replay_state, key, num_updates) -> (state, metrics)``: samples
+        ``batch_size`` rows and updates, ``num_updates`` (static) times in a ``lax.scan``;
+        metrics are means over the updates, except ``nonfinite`` (any).
+      config: the config it was built from.
+      actor: the actor module (``actor.apply(actor_params, obs)``).
+      critic: the critic-ensemble module (``critic.apply(critic_params, obs, action)``
+        → ``[num_critics, ...]``).
+    """
+
+    init: Callable[[jax.Array], AgentState]
+    act: Callable[[Params, jax.Array], jax.Array]
+    explore: Callable[[Params, jax.Array, jax.Array], jax.Array]
+    update: Callable[[AgentState, Transition, jax.Array], tuple[AgentState, Metrics]]
+    update_many: Callable[[AgentState, ReplayState, jax.Array, int],
+                          tuple[AgentState, Metrics]]
+    config: AgentConfig
+    actor: Actor
+    critic: CriticEnsemble
+
+
+def _optimizer(lr: float, max_grad_norm: float | None) -> optax.GradientTransformation:
+    if max_grad_norm is None:
+        return optax.adam(lr)
+    return optax.chain(optax.clip_by_global_norm(max_grad_norm), optax.adam(lr))
+
+
+def make_agent(cfg: AgentConfig, obs_dim: int, action_dim: int) -> Agent:
+    """Builds the pure functions of a DDPG/TD3 agent.
+
+    Args:
+      cfg: validated config (static: changing it means building a new agent).
+      obs_dim: observation size.
+      action_dim: action size; actions live in ``[-1, 1]^action_dim``.
+
+    Metrics returned by ``update`` (scalars): ``critic_loss`` (sum over critics),
+    ``actor_loss`` (``-mean Q_1(s, actor(s))`` with the updated critic, reported on every
+    update, applied only on delayed ones), ``q_mean`` (mean ``Q_i(s, a)`` over critics and
+    batch, before the step), ``target_q`` (mean TD target ``y``), ``critic_grad_norm``,
+    ``actor_updated`` (1.0 on delayed updates) and ``nonfinite`` (bool: a loss is NaN/inf;
+    the trainer stops on it).
+    """
+    actor = Actor(action_dim, cfg.actor_hidden)
+    critic = CriticEnsemble(cfg.num_critics, cfg.critic_hidden)
+    actor_tx = _optimizer(cfg.actor_lr, cfg.max_grad_norm)
+    critic_tx = _optimizer(cfg.critic_lr, cfg.max_grad_norm)
+
+    def init(key: jax.Array) -> AgentState:
+        k_actor, k_critic = jax.random.split(key)
+        obs = jnp.zeros((1, obs_dim), jnp.float32)
+        action = jnp.zeros((1, action_dim), jnp.float32)
+        actor_params = actor.init(k_actor, obs)
+        critic_params = critic.init(k_critic, obs, action)
+        return AgentState(
+            actor_params=actor_params,
+            critic_params=critic_params,
+            actor_target=actor_params,
+            critic_target=critic_params,
+            actor_opt=actor_tx.init(actor_params),
+            critic_opt=critic_tx.init(critic_params),
+            step=jnp.int32(0),
+        )
+
+    def act(actor_params: Params, obs: jax.Array) -> jax.Array:
+        return actor.apply(actor_params, obs)
+
+    def explore(actor_params: Params, obs: jax.Array, key: jax.Array) -> jax.Array:
+        action = act(actor_params, obs)
+        noise = jax.random.uniform(key, action.shape, action.dtype,
+                                   -cfg.explore_noise, cfg.explore_noise)
+        return jnp.clip(action + noise, -1.0, 1.0)
+
+    def update(state: AgentState, batch: Transition,
+               key: jax.Array) -> tuple[AgentState, Metrics]:
+        reward = batch.reward.astype(jnp.float32)
+        not_done = 1.0 - batch.done.astype(jnp.float32)
+
+        next_action = actor.apply(state.actor_target, batch.next_obs)
+        if cfg.target_noise > 0.0:  # static: DDPG compiles without the noise
+            noise = cfg.target_noise * jax.random.normal(key, next_action.shape)
+            noise = jnp.clip(noise, -cfg.target_noise_clip, cfg.target_noise_clip)
+            next_action = jnp.clip(next_action + noise, -1.0, 1.0)
+        next_q = critic.apply(state.critic_target, batch.next_obs, next_action)
+        target = reward + cfg.gamma * not_done * next_q[0]
+        target = jax.lax.stop_gradient(target)
+
+        def critic_loss_fn(critic_params):
+            q = critic.apply(critic_params, batch.obs, batch.action)  # [C, B]
+            return jnp.sum(jnp.mean((q - target) ** 2, axis=-1)), q
+
+        (critic_loss, q), critic_grads = jax.value_and_grad(
+            critic_loss_fn, has_aux=True)(state.critic_params)
+        critic_updates, critic_opt = critic_tx.update(
+            critic_grads, state.critic_opt, state.critic_params)
+        critic_params = optax.apply_updates(state.critic_params, critic_updates)
+
+        def actor_loss_fn(actor_params):
+            action = actor.apply(actor_params, batch.obs)
+            return -jnp.mean(critic.apply(critic_params, batch.obs, action)[0])
+
+        def delayed(_):
+            actor_loss, actor_grads = jax.value_and_grad(actor_loss_fn)(
+                state.actor_params)
+            actor_updates, actor_opt = actor_tx.update(
+                actor_grads, state.actor_opt, state.actor_params)
+            actor_params = optax.apply_updates(state.actor_params, actor_updates)
+            actor_target = optax.incremental_update(
+                actor_params, state.actor_target, cfg.tau)
+            critic_target = optax.incremental_update(
+                critic_params, state.critic_target, cfg.tau)
+            return actor_params, actor_opt, actor_target, critic_target, actor_loss
+
+        def skipped(_):
+            return (state.actor_params, state.actor_opt, state.actor_target,
+                    state.critic_target, actor_loss_fn(state.actor_params))
+
+        step = state.step + 1
+        is_delayed = step % cfg.policy_delay == 0
+        actor_params, actor_opt, actor_target, critic_target, actor_loss = \
+            jax.lax.cond(is_delayed, delayed, skipped, None)
+
+        new_state = AgentState(
+            actor_params=actor_params,
+            critic_params=critic_params,
+            actor_target=actor_target,
+            critic_target=critic_target,
+            actor_opt=actor_opt,
+            critic_opt=critic_opt,
+            step=step.astype(jnp.int32),
+        )
+        metrics = {
+            "critic_loss": critic_loss,
+            "actor_loss": actor_loss,
+            "q_mean": jnp.mean(q),
+            "target_q": jnp.mean(target),
+            "critic_grad_norm": optax.global_norm(critic_grads),
+            "actor_updated": is_delayed.astype(jnp.float32),
+            "nonfinite": ~(jnp.isfinite(critic_loss) & jnp.isfinite(actor_loss)),
+        }
+        return new_state, metrics
+
+    def update_many(state: AgentState, replay_state: ReplayState, key: jax.Array,
+                    num_updates: int) -> tuple[AgentState, Metrics]:
+        def body(state, key):
+            k_sample, k_update = jax.random.split(key)
+            batch = replay_sample(replay_state, k_sample, cfg.batch_size)
+            return update(state, batch, k_update)
+
+        state, metrics = jax.lax.scan(body, state, jax.random.split(key, num_updates))
+        nonfinite = jnp.any(metrics.pop("nonfinite"))
+        metrics = jax.tree.map(lambda m: jnp.mean(m, axis=0), metrics)
+        metrics["nonfinite"] = nonfinite
+        return state, metrics
+
+    return Agent(init=init, act=act, explore=explore, update=update,
+                 update_many=update_many, config=cfg, actor=actor, critic=critic)

@@ -1,0 +1,153 @@
+"""Swept-sphere collision of the UAV against boxes, cylinders and the ground.
+
+The UAV is a sphere of radius r moved along the straight segment p₀ → p₁ of one control
+step. It collides when, at some fraction t ∈ [0, 1], the signed distance from p(t) to an
+obstacle is ≤ r. Testing the whole swept segment (not only its end point) is what rules
+out tunnelling through thin walls at full speed.
+
+For a convex obstacle the signed distance along a segment, f(t) = sdf(p₀ + t·(p₁ − p₀)), is
+a convex function of t, so its minimum is found exactly (to float precision) by a fixed
+number of golden-section steps, and the first contact by bisection on the part before the
+minimum where f is non-increasing. Both run with static shapes for every obstacle at once.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from uavjax.scenes import Scene, nearby
+
+#: Golden-section iterations: the bracket shrinks by 0.618**n (≈ 1e-6 of the step length).
+GOLDEN_STEPS = 30
+#: Bisection iterations for the first-contact fraction.
+BISECT_STEPS = 24
+_INV_PHI = 0.6180339887498949
+
+
+def box_sdf(point: jax.Array, center: jax.Array, half: jax.Array) -> jax.Array:
+    """Signed distance from ``point [..., 3]`` to axis-aligned boxes ``[..., 3]``."""
+    q = jnp.abs(point - center) - half
+    outside = jnp.sqrt(jnp.sum(jnp.maximum(q, 0.0) ** 2, axis=-1))
+    return outside + jnp.minimum(jnp.max(q, axis=-1), 0.0)
+
+
+def cylinder_sdf(
+    point: jax.Array, center: jax.Array, radius: jax.Array, height: jax.Array
+) -> jax.Array:
+    """Signed distance from ``point [..., 3]`` to vertical cylinders on z = 0.
+
+    ``center [..., 2]``, ``radius [...]``, ``height [...]``.
+    """
+    radial = jnp.sqrt(jnp.sum((point[..., :2] - center) ** 2, axis=-1)) - radius
+    half_h = height / 2
+    axial = jnp.abs(point[..., 2] - half_h) - half_h
+    outside = jnp.sqrt(jnp.maximum(radial, 0.0) ** 2 + jnp.maximum(axial, 0.0) ** 2)
+    return outside + jnp.minimum(jnp.maximum(radial, axial), 0.0)
+
+
+def _obstacle_sdf(scene: Scene, points: jax.Array) -> jax.Array:
+    """Signed distance of obstacle i to ``points[i]``: ``points [Kb + Kc, 3]`` → ``[Kb + Kc]``.
+
+    Boxes come first, then cylinders; padding reads +inf.
+    """
+    kb = scene.num_boxes
+    d_box = jnp.where(
+        scene.box_valid, box_sdf(points[:kb], scene.box_center, scene.box_half), jnp.inf
+    )
+    d_cyl = jnp.where(
+        scene.cyl_valid,
+        cylinder_sdf(points[kb:], scene.cyl_center, scene.cyl_radius, scene.cyl_height),
+        jnp.inf,
+    )
+    return jnp.concatenate([d_box, d_cyl])
+
+
+def _segment_min(f, n: int):
+    """Golden-section minimisation of convex ``f: t [n] -> [n]`` over t ∈ [0, 1].
+
+    Returns (t_min [n], f_min [n]).
+    """
+    lo, hi = jnp.zeros(n), jnp.ones(n)
+
+    def body(_, carry):
+        lo, hi = carry
+        c = hi - _INV_PHI * (hi - lo)
+        d = lo + _INV_PHI * (hi - lo)
+        left = f(c) <= f(d)
+        return jnp.where(left, lo, c), jnp.where(left, d, hi)
+
+    lo, hi = jax.lax.fori_loop(0, GOLDEN_STEPS, body, (lo, hi))
+    # The end points are candidates too: the bracket never evaluates them exactly.
+    cands = jnp.stack([jnp.zeros(n), (lo + hi) / 2, jnp.ones(n)])
+    vals = jax.vmap(f)(cands)
+    best = jnp.argmin(vals, axis=0)
+    return (
+        jnp.take_along_axis(cands, best[None], 0)[0],
+        jnp.take_along_axis(vals, best[None], 0)[0],
+    )
+
+
+def swept_sphere(
+    scene: Scene,
+    p0: jax.Array,
+    p1: jax.Array,
+    radius: float | jax.Array,
+    *,
+    broad_phase: bool = True,
+    max_boxes: int = 16,
+    max_cylinders: int = 16,
+) -> tuple[jax.Array, jax.Array]:
+    """Does a sphere moved from ``p0 [3]`` to ``p1 [3]`` touch an obstacle or the ground?
+
+    Args:
+      scene: the obstacles.
+      p0, p1: start and end of the centre's straight path over one control step.
+      radius: sphere radius (m).
+      broad_phase: restrict to the obstacles within reach of the segment (exact while no
+        more than ``max_boxes`` / ``max_cylinders`` are that close; see ``scenes.nearby``).
+
+    Returns:
+      ``(hit [], t_hit [])``: whether it collides, and the first-contact fraction of the
+      segment in [0, 1] (1.0 when there is no hit; 0.0 when it starts in contact).
+    """
+    p0 = jnp.asarray(p0, jnp.float32)
+    p1 = jnp.asarray(p1, jnp.float32)
+    seg = p1 - p0
+    if broad_phase:
+        # Points of the segment lie within |seg| of p0, so this reach is exact.
+        reach = jnp.linalg.norm(seg) + radius
+        scene, _ = nearby(scene, p0, reach, max_boxes, max_cylinders)
+    n = scene.num_boxes + scene.num_cylinders
+
+    def f(t):  # t [n] -> signed distance of obstacle i at p(t_i), [n]
+        return _obstacle_sdf(scene, p0 + t[:, None] * seg)
+
+    t_min, f_min = _segment_min(f, n)
+    hit_obs = f_min <= radius
+    # First contact: f is non-increasing on [0, t_min], so bisect for f(t) = radius.
+    start_in = f(jnp.zeros(n)) <= radius
+
+    def bisect(_, carry):
+        lo, hi = carry
+        mid = (lo + hi) / 2
+        inside = f(mid) <= radius
+        return jnp.where(inside, lo, mid), jnp.where(inside, mid, hi)
+
+    _, t_first = jax.lax.fori_loop(0, BISECT_STEPS, bisect, (jnp.zeros(n), t_min))
+    t_obs = jnp.where(start_in, 0.0, jnp.where(hit_obs, t_first, 1.0))
+
+    # Ground plane: z(t) = radius crossing of a linear function.
+    z0, z1 = p0[2], p1[2]
+    ground_hit = jnp.minimum(z0, z1) <= radius
+    dz = z0 - z1
+    t_ground = jnp.where(
+        z0 <= radius,
+        0.0,
+        jnp.clip((z0 - radius) / jnp.where(dz > 0, dz, 1.0), 0.0, 1.0),
+    )
+    t_ground = jnp.where(ground_hit, t_ground, 1.0)
+
+    hit = jnp.any(hit_obs) | ground_hit
+    t_hit = jnp.minimum(jnp.min(t_obs, initial=1.0), t_ground)
+    return hit, t_hit

@@ -1,0 +1,115 @@
+"""A functional, device-resident ring buffer of transitions.
+
+All state lives in a :class:`ReplayState` pytree (no Python-side counters), so adding and
+sampling are pure functions that can be jitted, scanned and checkpointed like any other
+array. The buffer holds any pytree of arrays; its rows are usually :class:`Transition`\\ s.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+
+class Transition(NamedTuple):
+    """One environment step, or a batch of them (leading dims ``[...]``).
+
+    Attributes:
+      obs: ``[..., obs_dim]`` observation before the step.
+      action: ``[..., action_dim]`` action taken, in ``[-1, 1]``.
+      reward: ``[...]`` reward received.
+      next_obs: ``[..., obs_dim]`` observation after the step — the true next state, taken
+        *before* any auto-reset, so it is also right at a time-out.
+      done: ``[...]`` 1.0 if the step ended the episode in a *terminal* state (collision,
+        target reached, out of range) and 0.0 otherwise. A time-out (truncation at the step
+        limit) is **not** terminal: ``done`` stays 0 there, so the TD target keeps
+        bootstrapping from ``next_obs`` — the episode was cut, not finished.
+    """
+
+    obs: jax.Array
+    action: jax.Array
+    reward: jax.Array
+    next_obs: jax.Array
+    done: jax.Array
+
+
+@struct.dataclass
+class ReplayState:
+    """Ring buffer contents and cursors.
+
+    Attributes:
+      data: pytree whose leaves have leading dim ``[capacity]``; row ``i`` of every leaf
+        together form one stored item.
+      insert: ``[]`` int32, the row the next item is written to.
+      size: ``[]`` int32, number of filled rows (saturates at ``capacity``).
+      capacity: static number of rows.
+    """
+
+    data: Any
+    insert: jax.Array
+    size: jax.Array
+    capacity: int = struct.field(pytree_node=False)
+
+
+def replay_init(capacity: int, example_transition: Any) -> ReplayState:
+    """An empty buffer of ``capacity`` rows shaped like ``example_transition``.
+
+    Args:
+      capacity: number of rows (static, > 0).
+      example_transition: one *unbatched* item (a pytree of arrays or
+        ``jax.ShapeDtypeStruct``\\ s); each leaf of shape ``s`` becomes a zero array
+        ``[capacity, *s]`` of the same dtype.
+    """
+    if capacity <= 0:
+        raise ValueError(f"capacity must be positive, got {capacity}")
+    data = jax.tree.map(
+        lambda x: jnp.zeros((capacity, *jnp.shape(x)), jnp.result_type(x)),
+        example_transition,
+    )
+    return ReplayState(data=data, insert=jnp.int32(0), size=jnp.int32(0),
+                       capacity=capacity)
+
+
+def replay_add(state: ReplayState, transitions: Any) -> ReplayState:
+    """Writes a batch of ``N`` items at once, wrapping around and overwriting the oldest.
+
+    Args:
+      state: the buffer.
+      transitions: pytree like the buffer's rows with a leading batch dim ``[N, ...]``
+        (``N`` static; typically the number of envs). If ``N > capacity`` only the last
+        ``capacity`` items are kept, as a sequential ring buffer would.
+
+    Returns:
+      The buffer with the items at rows ``(insert + k) % capacity``, ``insert`` advanced
+      by ``N`` (mod capacity) and ``size = min(size + N, capacity)``.
+    """
+    cap = state.capacity
+    n = jax.tree.leaves(transitions)[0].shape[0]
+    skip = max(n - cap, 0)  # items overwritten within this very batch
+    rows = (state.insert + skip + jnp.arange(n - skip, dtype=jnp.int32)) % cap
+    data = jax.tree.map(
+        lambda buf, x: buf.at[rows].set(x[skip:].astype(buf.dtype),
+                                        unique_indices=True),
+        state.data, transitions,
+    )
+    insert = ((state.insert + n) % cap).astype(jnp.int32)
+    size = jnp.minimum(state.size + n, cap).astype(jnp.int32)
+    return state.replace(data=data, insert=insert, size=size)
+
+
+def replay_sample(state: ReplayState, key: jax.Array, batch_size: int) -> Any:
+    """``batch_size`` items drawn uniformly, with replacement, from the filled rows.
+
+    Args:
+      state: the buffer; must hold at least one item (an empty buffer returns zero rows).
+      key: PRNG key.
+      batch_size: static number of items.
+
+    Returns:
+      Pytree like the buffer's rows with leading dim ``[batch_size]``.
+    """
+    rows = jax.random.randint(key, (batch_size,), 0, jnp.maximum(state.size, 1))
+    return jax.tree.map(lambda buf: buf[rows], state.data)

@@ -1,0 +1,460 @@
+"""Procedural obstacle scenes: a pure, jittable function of a PRNG key and scene params.
+
+A :class:`Scene` is a pytree of fixed-capacity padded arrays (axis-aligned boxes and vertical
+cylinders standing on z = 0, each with a validity mask), so every env of a batch may have its
+own scene (``jax.vmap(make_scene_fn(cfg))(keys)``) or all may share one.
+
+Each preset in ``configs/`` (urban, rural, forest) combines three layers, any of which can be
+switched off by a zero count: a street grid of building lots (urban), a cluster of low
+buildings around the centre (rural), and trees (street trees, woods, or a forest with
+clearings). Obstacles too close to the start are removed (the start clear radius).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from uavjax import config as config_lib
+from uavjax.config import ConfigError, bounded
+
+
+@struct.dataclass
+class Scene:
+    """Obstacles and arena of one scene. Leading dims: ``Kb`` boxes, ``Kc`` cylinders.
+
+    Attributes:
+      box_center: ``[Kb, 3]`` box centres (m).
+      box_half: ``[Kb, 3]`` half extents (m); padding rows are zero-size.
+      box_valid: ``[Kb]`` bool, False for padding.
+      cyl_center: ``[Kc, 2]`` cylinder axis position (x, y); cylinders stand on z = 0.
+      cyl_radius: ``[Kc]`` radii (m).
+      cyl_height: ``[Kc]`` heights (m), top at z = height.
+      cyl_valid: ``[Kc]`` bool, False for padding.
+      arena_half: ``[]`` half side of the square arena: x, y ∈ [−arena_half, arena_half].
+      ceiling: ``[]`` flying above this height is out of range.
+      start: ``[3]`` start position.
+      target_distance: ``[2]`` (min, max) horizontal start–target distance.
+      target_height: ``[2]`` (min, max) target altitude.
+      target_clearance: ``[]`` minimum distance from a target to any obstacle.
+    """
+
+    box_center: jax.Array
+    box_half: jax.Array
+    box_valid: jax.Array
+    cyl_center: jax.Array
+    cyl_radius: jax.Array
+    cyl_height: jax.Array
+    cyl_valid: jax.Array
+    arena_half: jax.Array
+    ceiling: jax.Array
+    start: jax.Array
+    target_distance: jax.Array
+    target_height: jax.Array
+    target_clearance: jax.Array
+
+    @property
+    def num_boxes(self) -> int:
+        """Box capacity ``Kb`` (static)."""
+        return self.box_valid.shape[-1]
+
+    @property
+    def num_cylinders(self) -> int:
+        """Cylinder capacity ``Kc`` (static)."""
+        return self.cyl_valid.shape[-1]
+
+
+@dataclasses.dataclass(frozen=True)
+class GridConfig:
+    """Urban street grid: square blocks separated by streets, split into building lots."""
+
+    block_pitch: float = bounded(80.0, 1.0, doc="block + street width (m)")
+    street_width: float = bounded(20.0, 0.0, doc="street width (m)")
+    lots_per_side: int = bounded(
+        0, 0, 8, doc="lots per block side; 0 disables the grid"
+    )
+    fill_probability: float = bounded(
+        0.9, 0.0, 1.0, doc="chance a lot holds a building"
+    )
+    footprint: tuple[float, float] = bounded(
+        (0.6, 0.95), 0.05, 1.0, doc="building side / lot side range"
+    )
+    low_fraction: float = bounded(
+        0.25, 0.0, 1.0, doc="share of low (climbable) buildings"
+    )
+    low_height: tuple[float, float] = bounded((8.0, 18.0), 0.5)
+    tall_height: tuple[float, float] = bounded((18.0, 90.0), 0.5)
+
+
+@dataclasses.dataclass(frozen=True)
+class ClusterConfig:
+    """A cluster of low buildings scattered around the arena centre (rural village)."""
+
+    count: int = bounded(0, 0, 4096, doc="number of buildings; 0 disables the cluster")
+    radius: float = bounded(150.0, 1.0, doc="buildings lie within this radius (m)")
+    size: tuple[float, float] = bounded((6.0, 20.0), 0.5, doc="side length range (m)")
+    height: tuple[float, float] = bounded((4.0, 15.0), 0.5)
+
+
+@dataclasses.dataclass(frozen=True)
+class TreesConfig:
+    """Trees as vertical cylinders, placed uniformly in an annulus, minus clearings."""
+
+    count: int = bounded(0, 0, 16384, doc="number of trees; 0 disables trees")
+    radius: tuple[float, float] = bounded((1.0, 4.0), 0.05)
+    height: tuple[float, float] = bounded((8.0, 25.0), 0.5)
+    inner_radius: float = bounded(0.0, 0.0, doc="trees only beyond this distance (m)")
+    on_streets: bool = bounded(False, doc="snap trees onto the street grid's streets")
+    clearings: int = bounded(0, 0, 256, doc="number of circular clearings")
+    clearing_radius: tuple[float, float] = bounded((25.0, 60.0), 0.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class SceneConfig:
+    """One scene preset (``configs/<name>.yaml``, key ``scene``). See SPEC §1."""
+
+    name: str = "custom"
+    arena_half: float = bounded(600.0, 10.0, doc="half side of the square arena (m)")
+    ceiling: float = bounded(120.0, 1.0, doc="altitude limit (m)")
+    start: tuple[float, float, float] = bounded((0.0, 0.0, 10.0))
+    start_clear_radius: float = bounded(
+        30.0, 0.0, doc="no obstacle this close to start"
+    )
+    target_distance: tuple[float, float] = bounded((150.0, 550.0), 0.0)
+    target_height: tuple[float, float] = bounded((5.0, 40.0), 0.0)
+    target_clearance: float = bounded(2.0, 0.0, doc="target this far from obstacles")
+    grid: GridConfig = dataclasses.field(default_factory=GridConfig)
+    cluster: ClusterConfig = dataclasses.field(default_factory=ClusterConfig)
+    trees: TreesConfig = dataclasses.field(default_factory=TreesConfig)
+
+    def __post_init__(self) -> None:
+        for name in ("target_distance", "target_height"):
+            lo, hi = getattr(self, name)
+            if lo > hi:
+                raise ConfigError(f"{name}: min {lo} is larger than max {hi}")
+        for sub in (
+            "grid.footprint",
+            "grid.low_height",
+            "grid.tall_height",
+            "cluster.size",
+            "cluster.height",
+            "trees.radius",
+            "trees.height",
+            "trees.clearing_radius",
+        ):
+            a, b = sub.split(".")
+            lo, hi = getattr(getattr(self, a), b)
+            if lo > hi:
+                raise ConfigError(f"{sub}: min {lo} is larger than max {hi}")
+        if self.target_distance[1] > self.arena_half * 2**0.5:
+            raise ConfigError("target_distance: max lies outside the arena")
+        if self.grid.lots_per_side and self.grid.street_width >= self.grid.block_pitch:
+            raise ConfigError(
+                "grid.street_width: must be smaller than grid.block_pitch"
+            )
+        if self.start[2] <= 0 or self.start[2] >= self.ceiling:
+            raise ConfigError("start: altitude must lie between the ground and ceiling")
+
+    @property
+    def blocks_per_side(self) -> int:
+        """Number of street blocks along one side of the arena (0 without a grid)."""
+        if not self.grid.lots_per_side:
+            return 0
+        return int(2 * self.arena_half // self.grid.block_pitch)
+
+    @property
+    def num_boxes(self) -> int:
+        """Box capacity: all grid lots plus the cluster buildings (at least 1)."""
+        lots = (self.blocks_per_side * self.grid.lots_per_side) ** 2
+        return max(1, lots + self.cluster.count)
+
+    @property
+    def num_cylinders(self) -> int:
+        """Cylinder capacity: the tree count (at least 1)."""
+        return max(1, self.trees.count)
+
+
+PRESETS = ("urban", "rural", "forest")
+
+
+def scene_config(
+    name_or_config: str | Path | Mapping[str, Any] | SceneConfig,
+    overrides: Mapping[str, Any] | None = None,
+) -> SceneConfig:
+    """Resolves a preset name, a YAML path, a mapping or a SceneConfig into a SceneConfig.
+
+    A preset file holds the scene under the key ``scene`` (the rest is env config).
+    """
+    if isinstance(name_or_config, SceneConfig):
+        if overrides:
+            data = config_lib.merge(config_lib.to_dict(name_or_config), overrides)
+            return config_lib.from_dict(SceneConfig, data, prefix="scene.")
+        return name_or_config
+    if isinstance(name_or_config, Mapping):
+        data = dict(name_or_config)
+    else:
+        text = str(name_or_config)
+        path = (
+            Path(text)
+            if text.endswith((".yaml", ".yml"))
+            else config_lib.preset_path(text)
+        )
+        data = config_lib.load_yaml(path).get("scene", {})
+        data.setdefault("name", path.stem)
+    if overrides:
+        data = config_lib.merge(data, overrides)
+    return config_lib.from_dict(SceneConfig, data, prefix="scene.")
+
+
+def _uniform(key: jax.Array, shape: tuple[int, ...], lo_hi: tuple[float, float]):
+    return jax.random.uniform(key, shape, minval=lo_hi[0], maxval=lo_hi[1])
+
+
+def _grid_boxes(cfg: SceneConfig, key: jax.Array):
+    """Building lots of the street grid → (centre [n,3], half [n,3], valid [n])."""
+    g, nb = cfg.grid, cfg.blocks_per_side
+    n_side = nb * g.lots_per_side
+    k_fill, k_foot, k_off, k_low, k_hl, k_ht = jax.random.split(key, 6)
+    span = nb * g.block_pitch
+    block_inner = g.block_pitch - g.street_width
+    lot = block_inner / g.lots_per_side
+    idx = jnp.arange(n_side)
+    block, sub = idx // g.lots_per_side, idx % g.lots_per_side
+    axis = -span / 2 + block * g.block_pitch + g.street_width / 2 + (sub + 0.5) * lot
+    cx, cy = jnp.meshgrid(axis, axis, indexing="ij")
+    n = n_side * n_side
+    side = _uniform(k_foot, (n, 2), g.footprint) * lot
+    # Shift within the lot so buildings do not all sit on the lot centre.
+    slack = (lot - side) / 2
+    offset = jax.random.uniform(k_off, (n, 2), minval=-1.0, maxval=1.0) * slack
+    is_low = jax.random.uniform(k_low, (n,)) < g.low_fraction
+    height = jnp.where(
+        is_low, _uniform(k_hl, (n,), g.low_height), _uniform(k_ht, (n,), g.tall_height)
+    )
+    xy = jnp.stack([cx.ravel(), cy.ravel()], -1) + offset
+    centre = jnp.concatenate([xy, height[:, None] / 2], -1)
+    half = jnp.concatenate([side / 2, height[:, None] / 2], -1)
+    valid = jax.random.uniform(k_fill, (n,)) < g.fill_probability
+    return centre, half, valid
+
+
+def _cluster_boxes(cfg: SceneConfig, key: jax.Array):
+    """Low buildings scattered uniformly in a disc around the centre."""
+    c, n = cfg.cluster, cfg.cluster.count
+    k_r, k_a, k_s, k_h = jax.random.split(key, 4)
+    r = c.radius * jnp.sqrt(jax.random.uniform(k_r, (n,)))
+    a = jax.random.uniform(k_a, (n,), maxval=2 * jnp.pi)
+    side = _uniform(k_s, (n, 2), c.size)
+    height = _uniform(k_h, (n,), c.height)
+    xy = jnp.stack([r * jnp.cos(a), r * jnp.sin(a)], -1) + jnp.asarray(cfg.start[:2])
+    centre = jnp.concatenate([xy, height[:, None] / 2], -1)
+    half = jnp.concatenate([side / 2, height[:, None] / 2], -1)
+    return centre, half, jnp.ones((n,), bool)
+
+
+def _trees(cfg: SceneConfig, key: jax.Array):
+    """Trees → (centre [n,2], radius [n], height [n], valid [n])."""
+    t, n = cfg.trees, cfg.trees.count
+    k_xy, k_r, k_h, k_c, k_cr, k_st = jax.random.split(key, 6)
+    a = cfg.arena_half
+    xy = jax.random.uniform(k_xy, (n, 2), minval=-a, maxval=a)
+    radius = _uniform(k_r, (n,), t.radius)
+    height = _uniform(k_h, (n,), t.height)
+    if t.on_streets and cfg.blocks_per_side:
+        # Snap one coordinate onto the nearest street centre line, keeping a kerb offset.
+        g = cfg.grid
+        span = cfg.blocks_per_side * g.block_pitch
+        which = jax.random.bernoulli(k_st, 0.5, (n,))
+        coord = jnp.where(which, xy[:, 0], xy[:, 1])
+        line = jnp.round((coord + span / 2) / g.block_pitch) * g.block_pitch - span / 2
+        kerb = jnp.clip(g.street_width / 2 - radius - 1.0, 0.0, None)
+        snapped = line + jnp.sign(coord - line) * kerb
+        xy = jnp.where(
+            which[:, None], xy.at[:, 0].set(snapped), xy.at[:, 1].set(snapped)
+        )
+    dist = jnp.linalg.norm(xy - jnp.asarray(cfg.start[:2]), axis=-1)
+    valid = dist >= t.inner_radius
+    if t.clearings:
+        centres = jax.random.uniform(k_c, (t.clearings, 2), minval=-a, maxval=a)
+        radii = _uniform(k_cr, (t.clearings,), t.clearing_radius)
+        d = jnp.linalg.norm(xy[:, None, :] - centres[None], axis=-1)
+        valid &= ~jnp.any(d < radii[None], axis=-1)
+    return xy, radius, height, valid
+
+
+def make_scene_fn(cfg: SceneConfig) -> Callable[[jax.Array], Scene]:
+    """Returns the pure function ``key -> Scene`` for a scene config (jit/vmap it)."""
+    kb, kc = cfg.num_boxes, cfg.num_cylinders
+
+    def make(key: jax.Array) -> Scene:
+        k_grid, k_cluster, k_trees = jax.random.split(key, 3)
+        centres, halves, valids = [], [], []
+        if cfg.grid.lots_per_side and cfg.blocks_per_side:
+            for lst, v in zip(
+                (centres, halves, valids), _grid_boxes(cfg, k_grid), strict=True
+            ):
+                lst.append(v)
+        if cfg.cluster.count:
+            for lst, v in zip(
+                (centres, halves, valids), _cluster_boxes(cfg, k_cluster), strict=True
+            ):
+                lst.append(v)
+        if centres:
+            box_center = jnp.concatenate(centres)
+            box_half = jnp.concatenate(halves)
+            box_valid = jnp.concatenate(valids)
+        else:
+            box_center = jnp.zeros((kb, 3))
+            box_half = jnp.zeros((kb, 3))
+            box_valid = jnp.zeros((kb,), bool)
+        if cfg.trees.count:
+            cyl_center, cyl_radius, cyl_height, cyl_valid = _trees(cfg, k_trees)
+        else:
+            cyl_center, cyl_radius = jnp.zeros((kc, 2)), jnp.zeros((kc,))
+            cyl_height, cyl_valid = jnp.zeros((kc,)), jnp.zeros((kc,), bool)
+
+        # The start clear radius: drop anything whose footprint comes that close.
+        start_xy = jnp.asarray(cfg.start[:2])
+        d_box = jnp.linalg.norm(
+            jnp.maximum(jnp.abs(box_center[:, :2] - start_xy) - box_half[:, :2], 0.0),
+            axis=-1,
+        )
+        box_valid &= d_box >= cfg.start_clear_radius
+        d_cyl = jnp.linalg.norm(cyl_center - start_xy, axis=-1) - cyl_radius
+        cyl_valid &= d_cyl >= cfg.start_clear_radius
+        # Padding is zero-size so that no numeric path can ever see it as an obstacle.
+        box_half = jnp.where(box_valid[:, None], box_half, 0.0)
+        cyl_radius = jnp.where(cyl_valid, cyl_radius, 0.0)
+        cyl_height = jnp.where(cyl_valid, cyl_height, 0.0)
+        f32 = jnp.float32
+        return Scene(
+            box_center=box_center.astype(f32),
+            box_half=box_half.astype(f32),
+            box_valid=box_valid,
+            cyl_center=cyl_center.astype(f32),
+            cyl_radius=cyl_radius.astype(f32),
+            cyl_height=cyl_height.astype(f32),
+            cyl_valid=cyl_valid,
+            arena_half=jnp.asarray(cfg.arena_half, f32),
+            ceiling=jnp.asarray(cfg.ceiling, f32),
+            start=jnp.asarray(cfg.start, f32),
+            target_distance=jnp.asarray(cfg.target_distance, f32),
+            target_height=jnp.asarray(cfg.target_height, f32),
+            target_clearance=jnp.asarray(cfg.target_clearance, f32),
+        )
+
+    return make
+
+
+def make_scene(
+    name_or_config: str | Path | Mapping[str, Any] | SceneConfig, key: jax.Array
+) -> Scene:
+    """Builds one scene from a preset name (``"urban"``), YAML path, mapping or config.
+
+    For a batch of scenes, ``jax.vmap(make_scene_fn(scene_config(name)))(keys)``.
+    """
+    cfg = scene_config(name_or_config)
+    return jax.jit(make_scene_fn(cfg))(key)
+
+
+def point_clearance(scene: Scene, point: jax.Array) -> jax.Array:
+    """Distance from ``point [3]`` to the nearest obstacle or the ground (≤ 0 inside).
+
+    Exact Euclidean signed distance for boxes and finite cylinders; padding is ignored.
+    Returns ``[]``.
+    """
+    q = jnp.abs(point - scene.box_center) - scene.box_half
+    outside = jnp.linalg.norm(jnp.maximum(q, 0.0), axis=-1)
+    inside = jnp.minimum(jnp.max(q, axis=-1), 0.0)
+    d_box = jnp.where(scene.box_valid, outside + inside, jnp.inf)
+    radial = jnp.linalg.norm(point[:2] - scene.cyl_center, axis=-1) - scene.cyl_radius
+    half_h = scene.cyl_height / 2
+    axial = jnp.abs(point[2] - half_h) - half_h
+    qc = jnp.stack([radial, axial], -1)
+    d_cyl = jnp.linalg.norm(jnp.maximum(qc, 0.0), axis=-1) + jnp.minimum(
+        jnp.max(qc, axis=-1), 0.0
+    )
+    d_cyl = jnp.where(scene.cyl_valid, d_cyl, jnp.inf)
+    return jnp.minimum(jnp.minimum(jnp.min(d_box), jnp.min(d_cyl)), point[2])
+
+
+#: Candidates drawn per target; the first one clear of obstacles is used.
+TARGET_CANDIDATES = 16
+
+
+def sample_target(scene: Scene, key: jax.Array) -> jax.Array:
+    """Draws a target ``[3]``: random bearing, distance and height per the scene's ranges.
+
+    Never inside an obstacle: among ``TARGET_CANDIDATES`` draws, the first whose clearance
+    is at least ``scene.target_clearance`` is taken (the clearest if none is, which for the
+    presets does not happen in practice; see tests).
+    """
+    k_a, k_d, k_z = jax.random.split(key, 3)
+    n = TARGET_CANDIDATES
+    bearing = jax.random.uniform(k_a, (n,), maxval=2 * jnp.pi)
+    d_lo, d_hi = scene.target_distance[0], scene.target_distance[1]
+    # Uniform in distance, as the paper's "random target" gives no density.
+    dist = d_lo + (d_hi - d_lo) * jax.random.uniform(k_d, (n,))
+    z = scene.target_height[0] + (
+        scene.target_height[1] - scene.target_height[0]
+    ) * jax.random.uniform(k_z, (n,))
+    xy = scene.start[:2] + dist[:, None] * jnp.stack(
+        [jnp.cos(bearing), jnp.sin(bearing)], -1
+    )
+    lim = scene.arena_half - scene.target_clearance
+    xy = jnp.clip(xy, -lim, lim)
+    cands = jnp.concatenate([xy, z[:, None]], -1)
+    clear = jax.vmap(point_clearance, (None, 0))(scene, cands)
+    ok = clear >= scene.target_clearance
+    idx = jnp.where(jnp.any(ok), jnp.argmax(ok), jnp.argmax(clear))
+    return cands[idx]
+
+
+def nearby(
+    scene: Scene,
+    point: jax.Array,
+    radius: float | jax.Array,
+    max_boxes: int,
+    max_cylinders: int,
+) -> tuple[Scene, jax.Array]:
+    """Broad phase: the scene cut down to the obstacles closest to ``point [3]``.
+
+    Keeps the ``max_boxes`` boxes and ``max_cylinders`` cylinders whose surface is nearest
+    to ``point``, marking invalid any farther than ``radius``. Every obstacle that a ray
+    of length ≤ ``radius`` from ``point`` (or a sphere swept within ``radius`` of it) can
+    touch is kept as long as no more than the capacity lie within ``radius``; the returned
+    ``overflow`` flag ``[]`` (bool) says when that did not hold, so callers can count it.
+    Cost is O(Kb + Kc) per point, independent of the number of rays cast from it.
+    """
+    max_boxes = min(max_boxes, scene.num_boxes)
+    max_cylinders = min(max_cylinders, scene.num_cylinders)
+    q = jnp.maximum(jnp.abs(point - scene.box_center) - scene.box_half, 0.0)
+    d_box = jnp.where(scene.box_valid, jnp.linalg.norm(q, axis=-1), jnp.inf)
+    radial = jnp.maximum(
+        jnp.linalg.norm(point[:2] - scene.cyl_center, axis=-1) - scene.cyl_radius, 0.0
+    )
+    axial = jnp.maximum(point[2] - scene.cyl_height, 0.0) + jnp.maximum(-point[2], 0.0)
+    d_cyl = jnp.where(scene.cyl_valid, jnp.hypot(radial, axial), jnp.inf)
+    neg_b, ib = jax.lax.top_k(-d_box, max_boxes)
+    neg_c, ic = jax.lax.top_k(-d_cyl, max_cylinders)
+    in_b = -neg_b <= radius
+    in_c = -neg_c <= radius
+    overflow = (jnp.sum(d_box <= radius) > max_boxes) | (
+        jnp.sum(d_cyl <= radius) > max_cylinders
+    )
+    sub = scene.replace(
+        box_center=scene.box_center[ib],
+        box_half=jnp.where(in_b[:, None], scene.box_half[ib], 0.0),
+        box_valid=in_b,
+        cyl_center=scene.cyl_center[ic],
+        cyl_radius=jnp.where(in_c, scene.cyl_radius[ic], 0.0),
+        cyl_height=jnp.where(in_c, scene.cyl_height[ic], 0.0),
+        cyl_valid=in_c,
+    )
+    return sub, overflow
