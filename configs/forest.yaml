@@ -15,3 +15,6 @@ scene:
     height: [8.0, 25.0]
     clearings: 16
     clearing_radius: [25.0, 60.0]
+
+avoidance:
+  beta_sec: 10.0           # the paper lowers the free-sensor threshold here

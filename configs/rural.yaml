@@ -21,3 +21,6 @@ scene:
     inner_radius: 220.0      # woods start beyond the village
     clearings: 10
     clearing_radius: [25.0, 60.0]
+
+avoidance:
+  beta_sec: 10.0           # the paper lowers the free-sensor threshold here

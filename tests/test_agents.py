@@ -6,6 +6,8 @@ update. Only the target-smoothing noise is drawn with JAX, by the same call the 
 documents (``jax.random.normal(key, [batch, action_dim])``).
 """
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -114,7 +116,8 @@ class NpAgent:
 
         aloss = actor_loss(self.actor)
         if self.step % cfg.policy_delay == 0:
-            self.actor = self.actor_opt.step(self.actor, fd_grad(actor_loss, self.actor))
+            grads = fd_grad(actor_loss, self.actor)
+            self.actor = self.actor_opt.step(self.actor, grads)
             soft = lambda new, old: cfg.tau * new + (1 - cfg.tau) * old  # noqa: E731
             self.actor_t = jax.tree.map(soft, self.actor, self.actor_t)
             self.critic_t = jax.tree.map(soft, self.critic, self.critic_t)
@@ -134,16 +137,15 @@ def _cfg(algo, **kw):
     return agent_config(algo, base)
 
 
-def _randomise(state, key):
+def _randomise(state, seed):
     """Online and target params drawn independently and large enough to matter, so
-    that every path (target vs online net, saturated tanh, clipped noise) is visible."""
-    keys = iter(jax.random.split(key, 4))
+    that every path (target vs online net, saturated tanh, clipped noise) is visible.
+    (NumPy draws: no compilation.)"""
+    rng = np.random.default_rng(seed)
 
     def rand(tree):
-        leaves, treedef = jax.tree.flatten(tree)
-        ks = jax.random.split(next(keys), len(leaves))
-        return jax.tree.unflatten(treedef, [
-            0.8 * jax.random.normal(k, x.shape) for k, x in zip(ks, leaves, strict=True)])
+        return jax.tree.map(
+            lambda x: jnp.asarray(0.8 * rng.standard_normal(x.shape), jnp.float32), tree)
 
     return state.replace(actor_params=rand(state.actor_params),
                          critic_params=rand(state.critic_params),
@@ -151,14 +153,22 @@ def _randomise(state, key):
                          critic_target=rand(state.critic_target))
 
 
-def _batch(key, n=B):
-    k = jax.random.split(key, 5)
+@functools.cache
+def _compiled(cfg):
+    """(agent, jitted init, jitted update) for ``cfg``, shared by the tests."""
+    agent = make_agent(cfg, OBS, ACT)
+    return agent, jax.jit(agent.init), jax.jit(agent.update)
+
+
+def _batch(seed, n=B):
+    rng = np.random.default_rng(seed)
+    f32 = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
     return Transition(
-        obs=jax.random.normal(k[0], (n, OBS)),
-        action=jax.random.uniform(k[1], (n, ACT), minval=-1, maxval=1),
-        reward=jax.random.normal(k[2], (n,)),
-        next_obs=jax.random.normal(k[3], (n, OBS)),
-        done=(jax.random.uniform(k[4], (n,)) < 0.3).astype(jnp.float32),
+        obs=f32(rng.standard_normal((n, OBS))),
+        action=f32(rng.uniform(-1, 1, (n, ACT))),
+        reward=f32(rng.standard_normal(n)),
+        next_obs=f32(rng.standard_normal((n, OBS))),
+        done=f32(rng.uniform(size=n) < 0.3),
     )
 
 
@@ -184,12 +194,11 @@ def test_updates_match_numpy_reference(algo):
     only, so both the first (sign-like) and a later (magnitude-sensitive) Adam step of
     each network are checked; DDPG moves everything at every update."""
     cfg = _cfg(algo)
-    agent = make_agent(cfg, OBS, ACT)
-    state = _randomise(agent.init(jax.random.key(0)), jax.random.key(1))
+    _, init, update = _compiled(cfg)
+    state = _randomise(init(jax.random.key(0)), 1)
     ref = NpAgent(cfg, state)
-    update = jax.jit(agent.update)
     for i in range(4):
-        batch = _batch(jax.random.key(10 + i))
+        batch = _batch(10 + i)
         key = jax.random.key(100 + i)
         noise = np.asarray(jax.random.normal(key, (B, ACT)), np.float64)
         old_actor = np.asarray(state.actor_params["params"]["mlp"]["out"]["kernel"])
@@ -212,11 +221,11 @@ def test_target_noise_is_used_and_clipped():
     NumPy reference with that key's noise still matches; DDPG ignores the key."""
     for algo, differs in (("td3", True), ("ddpg", False)):
         cfg = _cfg(algo)
-        agent = make_agent(cfg, OBS, ACT)
-        state = _randomise(agent.init(jax.random.key(0)), jax.random.key(1))
-        batch = _batch(jax.random.key(2))
-        _, m1 = agent.update(state, batch, jax.random.key(3))
-        _, m2 = agent.update(state, batch, jax.random.key(4))
+        _, init, update = _compiled(cfg)
+        state = _randomise(init(jax.random.key(0)), 1)
+        batch = _batch(2)
+        _, m1 = update(state, batch, jax.random.key(3))
+        _, m2 = update(state, batch, jax.random.key(4))
         assert (float(m1["target_q"]) != float(m2["target_q"])) == differs
     noise = np.asarray(jax.random.normal(jax.random.key(3), (B, ACT)))
     assert np.abs(0.6 * noise).max() > 0.5  # the reference test's clip is exercised
@@ -225,9 +234,8 @@ def test_target_noise_is_used_and_clipped():
 def test_policy_delay_three():
     """Actor, its Adam state and both targets move only at updates 3 and 6; the critic
     moves at every update."""
-    agent = make_agent(_cfg("td3", policy_delay=3), OBS, ACT)
-    state = agent.init(jax.random.key(0))
-    update = jax.jit(agent.update)
+    _, init, update = _compiled(_cfg("td3", policy_delay=3))
+    state = init(jax.random.key(0))
 
     def delayed_part(s):
         return [np.asarray(x) for x in jax.tree.leaves(
@@ -235,8 +243,9 @@ def test_policy_delay_three():
 
     moved = []
     for i in range(6):
-        before, critic_before = delayed_part(state), jax.tree.leaves(state.critic_params)
-        state, _ = update(state, _batch(jax.random.key(i)), jax.random.key(50 + i))
+        before = delayed_part(state)
+        critic_before = jax.tree.leaves(state.critic_params)
+        state, _ = update(state, _batch(i), jax.random.key(50 + i))
         same = [np.array_equal(a, b) for a, b in zip(before, delayed_part(state),
                                                      strict=True)]
         moved.append(not all(same))
@@ -252,8 +261,8 @@ def test_policy_delay_three():
 
 def test_init_act_explore():
     cfg = _cfg("td3")
-    agent = make_agent(cfg, OBS, ACT)
-    state = agent.init(jax.random.key(0))
+    agent, init, _ = _compiled(cfg)
+    state = init(jax.random.key(0))
     assert isinstance(state, AgentState)
     assert state.step.dtype == jnp.int32 and int(state.step) == 0
     _assert_tree_close(state.actor_target, jax.tree.map(np.asarray, state.actor_params))
@@ -265,8 +274,9 @@ def test_init_act_explore():
     assert a.shape == (4096, ACT) and bool(jnp.all(jnp.abs(a) <= 1.0))
     np.testing.assert_allclose(np.asarray(a), np_actor(
         jax.tree.map(np.asarray, params["params"]["mlp"]), np.asarray(obs)), atol=1e-5)
-    assert agent.act(state.actor_params, obs[0]).shape == (ACT,)
-    e = jax.jit(agent.explore)(params, obs, jax.random.key(2))
+    assert jax.eval_shape(agent.act, state.actor_params, obs[0]).shape == (ACT,)
+    explore = jax.jit(agent.explore)
+    e = explore(params, obs, jax.random.key(2))
     assert bool(jnp.all(jnp.abs(e) <= 1.0))
     # Noise is U(-0.25, 0.25): where the action is not near the bounds, e - a fills it.
     inside = np.abs(np.asarray(a)) < 0.7
@@ -278,7 +288,7 @@ def test_init_act_explore():
     assert sat.any() and np.abs(np.asarray(e)[sat]).max() <= 1.0
     # Deterministic in the key.
     np.testing.assert_array_equal(
-        np.asarray(e), np.asarray(agent.explore(params, obs, jax.random.key(2))))
+        np.asarray(e), np.asarray(explore(params, obs, jax.random.key(2))))
 
 
 def test_no_recompilation():
@@ -294,11 +304,11 @@ def test_no_recompilation():
         return agent.update_many(state, rs, key, 3)
 
     update, many = jax.jit(update), jax.jit(many)
-    state = agent.init(jax.random.key(0))
-    rs = replay_add(replay_init(64, jax.tree.map(lambda x: x[0], _batch(
-        jax.random.key(0)))), _batch(jax.random.key(1), 32))
+    state = jax.jit(agent.init)(jax.random.key(0))
+    rs = jax.jit(replay_add)(replay_init(64, jax.tree.map(lambda x: x[0], _batch(0))),
+                    _batch(1, 32))
     for i in range(3):
-        state, _ = update(state, _batch(jax.random.key(i)), jax.random.key(i))
+        state, _ = update(state, _batch(i), jax.random.key(i))
         state, _ = many(state, rs, jax.random.key(i))
     assert traces == {"update": 1, "many": 1}
     assert int(state.step) == 12
@@ -307,14 +317,13 @@ def test_no_recompilation():
 def test_update_many_equals_loop_of_updates():
     """update_many = scan of (split key → sample → update), metrics averaged."""
     cfg = _cfg("td3")
-    agent = make_agent(cfg, OBS, ACT)
-    state0 = agent.init(jax.random.key(0))
-    rs = replay_add(replay_init(50, jax.tree.map(lambda x: x[0], _batch(
-        jax.random.key(0)))), _batch(jax.random.key(1), 40))
+    agent, init, update = _compiled(cfg)
+    state0 = init(jax.random.key(0))
+    rs = jax.jit(replay_add)(replay_init(50, jax.tree.map(lambda x: x[0], _batch(0))),
+                    _batch(1, 40))
     key = jax.random.key(7)
     state, metrics = jax.jit(agent.update_many, static_argnums=3)(state0, rs, key, 4)
     loop_state, loop_metrics = state0, []
-    update = jax.jit(agent.update)
     for k in jax.random.split(key, 4):
         k_sample, k_update = jax.random.split(k)
         loop_state, m = update(loop_state, replay_sample(rs, k_sample, B), k_update)
@@ -329,11 +338,10 @@ def test_update_many_equals_loop_of_updates():
 
 
 def test_nonfinite_flag():
-    agent = make_agent(_cfg("ddpg"), OBS, ACT)
-    state = agent.init(jax.random.key(0))
-    batch = _batch(jax.random.key(1))
+    _, init, update = _compiled(_cfg("ddpg"))
+    state = init(jax.random.key(0))
+    batch = _batch(1)
     bad = batch._replace(reward=batch.reward.at[3].set(jnp.nan))
-    update = jax.jit(agent.update)
     assert not bool(update(state, batch, jax.random.key(2))[1]["nonfinite"])
     assert bool(update(state, bad, jax.random.key(2))[1]["nonfinite"])
     inf = batch._replace(obs=batch.obs.at[0, 0].set(jnp.inf))
@@ -345,12 +353,12 @@ def test_grad_clipping():
     the clipped gradient, without it the raw one (whose norm the metrics report)."""
     import optax
 
-    batch = _batch(jax.random.key(1))
+    batch = _batch(1)
     batch = batch._replace(reward=100.0 * batch.reward)  # gradient norm well above 1e-3
     norms = {}
     for clip in (None, 1e-3):
-        agent = make_agent(_cfg("ddpg", max_grad_norm=clip), OBS, ACT)
-        s, m = agent.update(agent.init(jax.random.key(0)), batch, jax.random.key(2))
+        _, init, update = _compiled(_cfg("ddpg", max_grad_norm=clip))
+        s, m = update(init(jax.random.key(0)), batch, jax.random.key(2))
         mu = optax.tree_utils.tree_get(s.critic_opt, "mu")
         norms[clip] = float(optax.global_norm(mu)) / 0.1
         grad_norm = float(m["critic_grad_norm"])

@@ -4,6 +4,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -14,6 +18,7 @@ import pytest
 from uavjax import dynamics as D
 from uavjax.config import ConfigError, from_dict
 
+ROOT = Path(__file__).resolve().parent.parent
 PM = D.DynamicsConfig()
 QUAD = D.DynamicsConfig(model="quadrotor")
 
@@ -28,9 +33,17 @@ def quad():
     return D.make_dynamics(QUAD)
 
 
+#: One entry per trace of the shared jitted point-mass step (see the recompile test).
+PM_TRACES = []
+
+
 @pytest.fixture(scope="module")
 def pm_step(pm):
-    return jax.jit(pm.step)
+    def step(state, v_cmd):
+        PM_TRACES.append(1)  # runs only while tracing
+        return pm.step(state, v_cmd)
+
+    return jax.jit(step)
 
 
 @pytest.fixture(scope="module")
@@ -64,27 +77,35 @@ def np_heading(h, vel, cfg):
 # ----------------------------------------------------------------- command_update
 
 
-@pytest.mark.parametrize("v, a, expected, bad", [
-    # action clipped to [-1, 1] per entry
-    ([0.0, 0.0, 0.0], [0.5, -2.0, 3.0], [0.5, -1.0, 1.0], False),
-    ([1.0, 2.0, -1.0], [-0.25, 0.0, 0.5], [0.75, 2.0, -0.5], False),
-    # horizontal speed 3-4-5 triangle: (9, 11) + (1, 1) -> (10, 12), |.| = 15.62 > 10
-    ([9.0, 11.0, 0.0], [1.0, 1.0, 0.0],
-     [10.0 * 10.0 / math.hypot(10, 12), 12.0 * 10.0 / math.hypot(10, 12), 0.0], False),
-    # exactly at the limit: (6, 8) is 10 m/s, not scaled
-    ([6.0, 7.0, 0.0], [0.0, 1.0, 0.0], [6.0, 8.0, 0.0], False),
-    # vertical clip at +-3
-    ([0.0, 0.0, 2.5], [0.0, 0.0, 1.0], [0.0, 0.0, 3.0], False),
-    ([0.0, 0.0, -3.0], [0.0, 0.0, -1.0], [0.0, 0.0, -3.0], False),
-    # non-finite entries count as 0 (not as +-1)
-    ([1.0, 1.0, 1.0], [np.nan, 0.5, np.inf], [1.0, 1.5, 1.0], True),
-    ([1.0, 1.0, 1.0], [-np.inf, -np.inf, -np.inf], [1.0, 1.0, 1.0], True),
-    # huge finite entries are clipped
-    ([0.0, 0.0, 0.0], [1e30, -1e30, 1e30], [1.0, -1.0, 1.0], False),
-])
+@pytest.mark.parametrize(
+    "v, a, expected, bad",
+    [
+        # action clipped to [-1, 1] per entry
+        ([0.0, 0.0, 0.0], [0.5, -2.0, 3.0], [0.5, -1.0, 1.0], False),
+        ([1.0, 2.0, -1.0], [-0.25, 0.0, 0.5], [0.75, 2.0, -0.5], False),
+        # horizontal speed 3-4-5 triangle: (9, 11) + (1, 1) -> (10, 12), |.| = 15.62 > 10
+        (
+            [9.0, 11.0, 0.0],
+            [1.0, 1.0, 0.0],
+            [10.0 * 10.0 / math.hypot(10, 12), 12.0 * 10.0 / math.hypot(10, 12), 0.0],
+            False,
+        ),
+        # exactly at the limit: (6, 8) is 10 m/s, not scaled
+        ([6.0, 7.0, 0.0], [0.0, 1.0, 0.0], [6.0, 8.0, 0.0], False),
+        # vertical clip at +-3
+        ([0.0, 0.0, 2.5], [0.0, 0.0, 1.0], [0.0, 0.0, 3.0], False),
+        ([0.0, 0.0, -3.0], [0.0, 0.0, -1.0], [0.0, 0.0, -3.0], False),
+        # non-finite entries count as 0 (not as +-1)
+        ([1.0, 1.0, 1.0], [np.nan, 0.5, np.inf], [1.0, 1.5, 1.0], True),
+        ([1.0, 1.0, 1.0], [-np.inf, -np.inf, -np.inf], [1.0, 1.0, 1.0], True),
+        # huge finite entries are clipped
+        ([0.0, 0.0, 0.0], [1e30, -1e30, 1e30], [1.0, -1.0, 1.0], False),
+    ],
+)
 def test_command_update_hand_values(v, a, expected, bad):
-    out, nonfinite = _command_update(jnp.asarray(v, jnp.float32),
-                                     jnp.asarray(a, jnp.float32), PM)
+    out, nonfinite = _command_update(
+        jnp.asarray(v, jnp.float32), jnp.asarray(a, jnp.float32), PM
+    )
     np.testing.assert_allclose(out, expected, rtol=1e-6, atol=1e-6)
     assert bool(nonfinite) is bad
     assert out.shape == (3,) and nonfinite.shape == ()
@@ -97,15 +118,17 @@ def test_command_update_keeps_horizontal_direction():
 
 
 def test_command_update_matches_numpy_random_batch():
-    cfg = dataclasses.replace(PM, accel_max=2.5, v_max_horizontal=4.0,
-                              v_max_vertical=1.5)
+    cfg = dataclasses.replace(
+        PM, accel_max=2.5, v_max_horizontal=4.0, v_max_vertical=1.5
+    )
     rng = np.random.default_rng(0)
     v = rng.uniform(-6, 6, (256, 3)).astype(np.float32)
     a = rng.uniform(-3, 3, (256, 3)).astype(np.float32)
     a[rng.random((256, 3)) < 0.1] = np.nan
     a[rng.random((256, 3)) < 0.05] = -np.inf
     out, bad = jax.jit(jax.vmap(D.command_update, (0, 0, None)), static_argnums=2)(
-        v, a, cfg)
+        v, a, cfg
+    )
     for i in range(256):
         ref, ref_bad = np_command_update(v[i], a[i], cfg)
         np.testing.assert_allclose(out[i], ref, rtol=1e-5, atol=1e-5)
@@ -122,6 +145,8 @@ def test_config_substeps_and_validation():
         from_dict(D.DynamicsConfig, {"physics_dt": 0.03})
     with pytest.raises(ConfigError, match="^quad_physics_dt: "):
         from_dict(D.DynamicsConfig, {"model": "quadrotor", "quad_physics_dt": 0.003})
+    with pytest.raises(ConfigError, match="^quad_physics_dt: .*too large"):
+        from_dict(D.DynamicsConfig, {"model": "quadrotor", "quad_physics_dt": 0.05})
     with pytest.raises(ConfigError, match="^model: "):
         from_dict(D.DynamicsConfig, {"model": "helicopter"})
     with pytest.raises(ConfigError, match="^kv: unknown key"):
@@ -129,8 +154,10 @@ def test_config_substeps_and_validation():
 
 
 def test_mjcf_properties(pm, quad):
-    for dyn, integrator in ((pm, mujoco.mjtIntegrator.mjINT_IMPLICITFAST),
-                            (quad, mujoco.mjtIntegrator.mjINT_EULER)):
+    for dyn, integrator in (
+        (pm, mujoco.mjtIntegrator.mjINT_IMPLICITFAST),
+        (quad, mujoco.mjtIntegrator.mjINT_EULER),
+    ):
         m = dyn.model
         assert m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONTACT
         assert m.opt.integrator == integrator
@@ -140,12 +167,14 @@ def test_mjcf_properties(pm, quad):
     assert pm.model.body_gravcomp[1] == 1.0
     np.testing.assert_allclose(pm.model.actuator_gainprm[:, 0], PM.velocity_gain)
     assert (quad.model.nq, quad.model.nv, quad.model.nu) == (7, 6, 4)
-    np.testing.assert_allclose(quad.model.actuator_ctrlrange[:, 1],
-                               2.5 * 9.81 / 4, rtol=1e-12)
+    np.testing.assert_allclose(
+        quad.model.actuator_ctrlrange[:, 1], 2.5 * 9.81 / 4, rtol=1e-12
+    )
     # thrust along body z, alternating yaw reaction torques
     np.testing.assert_allclose(quad.model.actuator_gear[:, 2], 1.0)
-    np.testing.assert_allclose(quad.model.actuator_gear[:, 5],
-                               [0.016, -0.016, 0.016, -0.016])
+    np.testing.assert_allclose(
+        quad.model.actuator_gear[:, 5], [0.016, -0.016, 0.016, -0.016]
+    )
 
 
 # ----------------------------------------------------------------- MJX vs C MuJoCo
@@ -154,12 +183,14 @@ def test_mjcf_properties(pm, quad):
 def _compare_with_c(dyn, step, num_steps, seed):
     """Flies MJX and C MuJoCo (same MJCF, same controller) on random commands.
 
-    Returns the max abs differences of (qpos, qvel, heading) over all control steps.
+    Returns the max abs differences of (qpos, qvel, heading) over all control steps,
+    and the C ``MjData`` at the end. MJX runs in JAX's default float dtype.
     """
     cfg = dyn.config
     control = jax.jit(dyn.control)
     rng = np.random.default_rng(seed)
     state = dyn.init(jnp.array([3.0, -2.0, 10.0]), jnp.array([1.0, 0.5, 0.0]))
+    dtype = state.qpos.dtype
     m = dyn.model
     d = mujoco.MjData(m)
     d.qpos[:] = np.asarray(state.qpos, np.float64)
@@ -169,24 +200,36 @@ def _compare_with_c(dyn, step, num_steps, seed):
     err = np.zeros(3)
     for _ in range(num_steps):
         v_cmd, _ = np_command_update(v_cmd, rng.uniform(-1, 1, 3), cfg)
-        v_cmd = v_cmd.astype(np.float32)
+        v_cmd = v_cmd.astype(dtype)
         state = step(state, jnp.asarray(v_cmd))
         for _ in range(cfg.substeps):
-            d.ctrl[:] = np.asarray(control(
-                jnp.asarray(d.qpos, jnp.float32), jnp.asarray(d.qvel, jnp.float32),
-                jnp.asarray(v_cmd), jnp.asarray(heading, jnp.float32)))
+            d.ctrl[:] = np.asarray(
+                control(
+                    jnp.asarray(d.qpos, dtype),
+                    jnp.asarray(d.qvel, dtype),
+                    jnp.asarray(v_cmd),
+                    jnp.asarray(heading, dtype),
+                )
+            )
             mujoco.mj_step(m, d)
         heading = np_heading(heading, d.qvel, cfg)
-        err = np.maximum(err, [np.abs(np.asarray(state.qpos) - d.qpos).max(),
-                               np.abs(np.asarray(state.qvel) - d.qvel).max(),
-                               np.abs(np.asarray(state.heading) - heading).max()])
+        err = np.maximum(
+            err,
+            [
+                np.abs(np.asarray(state.qpos) - d.qpos).max(),
+                np.abs(np.asarray(state.qvel) - d.qvel).max(),
+                np.abs(np.asarray(state.heading) - heading).max(),
+            ],
+        )
     return err, d
 
 
 # Tolerances: MJX runs in float32 (eps 6e-8 relative), C in float64. Positions reach
 # ~50 m, where one float32 rounding is ~4e-6 m, and they accumulate over hundreds to
 # thousands of sub-steps; velocities stay ~1e-6. In float64 MJX and C agree to ~1e-15
-# (checked when writing this module), so these bounds only measure float32 round-off.
+# (test_mjx_matches_mujoco_c_float64), so these bounds only measure float32 round-off;
+# a real scheme difference shows up far above them (MuJoCo C's implicitfast, with its
+# free-body gyroscopic derivatives, differs from MJX's by ~1e-3 m/s on the quadrotor).
 def test_point_mass_matches_mujoco_c(pm, pm_step):
     (pos_err, vel_err, head_err), d = _compare_with_c(pm, pm_step, 40, seed=1)
     assert np.abs(d.qpos[:2] - [3.0, -2.0]).max() > 5.0  # it really moved
@@ -199,13 +242,37 @@ def test_quadrotor_matches_mujoco_c(quad, quad_step):
     assert pos_err < 1e-4 and vel_err < 1e-5 and head_err < 1e-5
 
 
-def test_bare_step_equals_one_substep(pm):
+@pytest.mark.slow
+def test_mjx_matches_mujoco_c_float64():
+    """In float64 (a subprocess with x64 on), MJX and C agree to round-off."""
+    script = textwrap.dedent(f"""
+        import sys
+        sys.path[:0] = [{str(Path(__file__).parent)!r}, {str(ROOT)!r}]
+        import jax
+        jax.config.update("jax_enable_x64", True)
+        import test_dynamics as T
+        from uavjax import dynamics as D
+        for cfg, n in ((T.PM, 20), (T.QUAD, 10)):
+            dyn = D.make_dynamics(cfg)
+            err, _ = T._compare_with_c(dyn, jax.jit(dyn.step), n, seed=5)
+            print(cfg.model, *err)
+    """)
+    out = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, timeout=300
+    )
+    assert out.returncode == 0, out.stderr
+    lines = [ln.split() for ln in out.stdout.splitlines() if ln.split()[0] in D.MODELS]
+    assert [ln[0] for ln in lines] == ["point_mass", "quadrotor"]
+    assert max(float(x) for ln in lines for x in ln[1:]) < 1e-10, out.stdout
+
+
+def test_bare_step_equals_one_substep(pm, pm_step):
     state = pm.init(jnp.array([1.0, 2.0, 3.0]), jnp.array([0.5, 0.0, -0.5]))
     data = pm.to_data(state).replace(ctrl=jnp.array([2.0, 1.0, 0.0]))
     step = jax.jit(D.bare_step)
     for _ in range(PM.substeps):
         data = step(pm.mjx_model, data)
-    ref = jax.jit(pm.step)(state, jnp.array([2.0, 1.0, 0.0]))
+    ref = pm_step(state, jnp.array([2.0, 1.0, 0.0]))
     np.testing.assert_allclose(data.qpos, ref.qpos, rtol=0, atol=1e-6)
     np.testing.assert_allclose(data.qvel, ref.qvel, rtol=0, atol=1e-6)
 
@@ -214,62 +281,81 @@ def test_bare_step_equals_one_substep(pm):
 
 
 def _servo_errors(physics_dt):
-    """Point mass from rest under a constant command: errors against closed forms."""
+    """Point mass from rest under a constant command, against closed forms.
+
+    Returns (velocity error vs. the backward-Euler recursion, velocity error vs. the
+    exponential, bound on the latter from the discretisation, position error vs. the
+    discrete closed form, position error vs. the continuous one), each a max abs.
+    """
     cfg = dataclasses.replace(PM, physics_dt=physics_dt)
     dyn = D.make_dynamics(cfg)
     v_cmd = np.array([3.0, -2.0, 1.5])
     state = dyn.init(jnp.zeros(3), jnp.zeros(3))
     step = jax.jit(dyn.step)
-    h, g, n = cfg.physics_dt, cfg.velocity_gain, cfg.substeps
-    r = 1.0 / (1.0 + h * g)  # backward-Euler factor of the error per sub-step
-    disc_err = exp_err = bound = 0.0
+    h, g, n, tau = (
+        cfg.physics_dt,
+        cfg.velocity_gain,
+        cfg.substeps,
+        1 / cfg.velocity_gain,
+    )
+    r = 1.0 / (1.0 + h * g)  # backward-Euler factor of the velocity error per sub-step
+    errs = np.zeros(4)
     for k in range(1, 6):
         state = step(state, jnp.asarray(v_cmd, jnp.float32))
-        v = np.asarray(D.velocity(state))
-        t = k * cfg.control_dt
-        disc_err = max(disc_err, np.abs(v - v_cmd * (1 - r ** (k * n))).max())
-        exp_err = max(exp_err, np.abs(v - v_cmd * (1 - np.exp(-g * t))).max())
-    # the discretisation error |r^j − e^{−jhg}| is largest at small j: take its max
+        v, x = np.asarray(D.velocity(state)), np.asarray(D.position(state))
+        t, j = k * cfg.control_dt, k * n
+        # continuous: v = v_cmd (1 − e^{−t/τ}), x = v_cmd (t − τ (1 − e^{−t/τ}));
+        # discrete (x += h·v_new): the same with e^{−t/τ} replaced by r^j, exactly,
+        # since Σ h·r^i (i = 1..j) = τ (1 − r^j).
+        errs = np.maximum(
+            errs,
+            [
+                np.abs(v - v_cmd * (1 - r**j)).max(),
+                np.abs(v - v_cmd * (1 - np.exp(-t / tau))).max(),
+                np.abs(x - v_cmd * (t - tau * (1 - r**j))).max(),
+                np.abs(x - v_cmd * (t - tau * (1 - np.exp(-t / tau)))).max(),
+            ],
+        )
+    # the discretisation error |r^j − e^{−jhg}| peaks at small j: take its max
     j = np.arange(1, 5 * n + 1)
-    bound = np.abs(v_cmd).max() * np.abs(r ** j - np.exp(-g * h * j)).max()
-    return disc_err, exp_err, bound, np.asarray(D.position(state)), v_cmd, cfg
+    bound = np.abs(v_cmd).max() * np.abs(r**j - np.exp(-g * h * j)).max()
+    return errs, bound
 
 
 def test_point_mass_servo_closed_form():
-    disc_err, exp_err, bound, pos, v_cmd, cfg = _servo_errors(PM.physics_dt)
-    # exactly the implicit (backward Euler) servo recursion
-    assert disc_err < 1e-5
+    (v_disc, v_exp, x_disc, x_exp), bound = _servo_errors(PM.physics_dt)
+    # exactly the implicit (backward Euler) servo recursion, velocity and position
+    assert v_disc < 1e-5 and x_disc < 1e-4
     # within the integrator's discretisation error of the exponential
-    assert exp_err <= bound + 1e-5 and bound < 0.25
-    fine_disc, fine_exp, fine_bound, fine_pos, _, _ = _servo_errors(0.005)
-    assert fine_disc < 1e-5 and fine_exp <= fine_bound + 1e-5
-    assert fine_exp < exp_err / 5  # first-order convergence: 10x smaller dt
-    # position: x(t) = v_cmd (t − τ (1 − e^{−t/τ})), τ = 1/gain
-    t, tau = 5 * cfg.control_dt, 1.0 / cfg.velocity_gain
-    x_exact = v_cmd * (t - tau * (1 - math.exp(-t / tau)))
-    np.testing.assert_allclose(fine_pos, x_exact, atol=0.01)
-    assert np.abs(pos - x_exact).max() > np.abs(fine_pos - x_exact).max()
+    assert v_exp <= bound + 1e-5 and bound < 0.25
+    assert x_exp <= bound / PM.velocity_gain + 1e-4  # τ × the velocity bound
+    (f_v_disc, f_v_exp, f_x_disc, _), f_bound = _servo_errors(0.005)
+    assert f_v_disc < 1e-5 and f_x_disc < 1e-4 and f_v_exp <= f_bound + 1e-5
+    assert f_v_exp < v_exp / 5  # first-order convergence: 10x smaller dt
 
 
 def test_point_mass_reaches_command_in_one_step(pm, pm_step):
     state = pm.init(jnp.zeros(3), jnp.zeros(3))
     state = pm_step(state, jnp.array([1.0, 0.0, 0.0]))
     # (1 + h·g)^−10 = 1.5^−10 = 0.017 of the step remains
-    np.testing.assert_allclose(D.velocity(state), [1 - 1.5 ** -10, 0, 0], atol=1e-6)
+    np.testing.assert_allclose(D.velocity(state), [1 - 1.5**-10, 0, 0], atol=1e-6)
 
 
 # ----------------------------------------------------------------- quadrotor
 
 
-@pytest.mark.parametrize("v0, dv", [
-    ([0.0, 0.0, 0.0], [1.0, 0.0, 0.0]),
-    ([0.0, 0.0, 0.0], [0.0, -1.0, 0.0]),
-    ([0.0, 0.0, 0.0], [0.0, 0.0, 1.0]),
-    ([5.0, 0.0, 0.0], [1.0, 0.0, 0.0]),
-    ([9.0, 0.0, 0.0], [0.0, 1.0, 0.0]),
-    ([3.0, 4.0, -1.0], [-0.6, 0.8, 0.0]),
-    ([0.0, 0.0, 2.0], [0.0, 0.0, -1.0]),
-])
+@pytest.mark.parametrize(
+    "v0, dv",
+    [
+        ([0.0, 0.0, 0.0], [1.0, 0.0, 0.0]),
+        ([0.0, 0.0, 0.0], [0.0, -1.0, 0.0]),
+        ([0.0, 0.0, 0.0], [0.0, 0.0, 1.0]),
+        ([5.0, 0.0, 0.0], [1.0, 0.0, 0.0]),
+        ([9.0, 0.0, 0.0], [0.0, 1.0, 0.0]),
+        ([3.0, 4.0, -1.0], [-0.6, 0.8, 0.0]),
+        ([0.0, 0.0, 2.0], [0.0, 0.0, -1.0]),
+    ],
+)
 def test_quadrotor_tracks_velocity_step(quad, quad_step, v0, dv):
     v0 = jnp.asarray(v0)
     heading = v0.at[2].set(0.0) if float(jnp.linalg.norm(v0[:2])) > 0 else None
@@ -324,8 +410,9 @@ def test_quadrotor_stable_600_steps_full_speed(quad, quad_step):
 def test_update_heading_unit():
     h0 = jnp.array([0.0, 1.0, 0.0])
     upd = jax.jit(D.update_heading, static_argnums=2)
-    np.testing.assert_allclose(upd(h0, jnp.array([3.0, -4.0, 2.0]), 0.1),
-                               [0.6, -0.8, 0.0], rtol=1e-6)
+    np.testing.assert_allclose(
+        upd(h0, jnp.array([3.0, -4.0, 2.0]), 0.1), [0.6, -0.8, 0.0], rtol=1e-6
+    )
     np.testing.assert_array_equal(upd(h0, jnp.array([0.05, 0.05, 3.0]), 0.1), h0)
     np.testing.assert_array_equal(upd(h0, jnp.zeros(3), 0.1), h0)
 
@@ -338,18 +425,25 @@ def test_heading_follows_velocity_and_is_kept_at_rest(pm, pm_step):
     np.testing.assert_allclose(state.heading, [0.0, 1.0, 0.0], atol=1e-6)
     for _ in range(3):
         state = pm_step(state, jnp.array([-1.0, -1.0, 0.0]))
-    np.testing.assert_allclose(state.heading, [-0.5**0.5, -0.5**0.5, 0.0], atol=1e-5)
+    np.testing.assert_allclose(
+        state.heading, [-(0.5**0.5), -(0.5**0.5), 0.0], atol=1e-5
+    )
     for _ in range(4):  # stop; speed decays below 0.1 m/s, heading kept
         state = pm_step(state, jnp.array([0.0, 0.0, -2.0]))
     assert float(jnp.linalg.norm(D.velocity(state)[:2])) < 0.1
-    np.testing.assert_allclose(state.heading, [-0.5**0.5, -0.5**0.5, 0.0], atol=1e-5)
+    np.testing.assert_allclose(
+        state.heading, [-(0.5**0.5), -(0.5**0.5), 0.0], atol=1e-5
+    )
     for _ in range(2):  # climbing straight up does not change it either
         state = pm_step(state, jnp.array([0.0, 0.0, 3.0]))
-    np.testing.assert_allclose(state.heading, [-0.5**0.5, -0.5**0.5, 0.0], atol=1e-5)
+    np.testing.assert_allclose(
+        state.heading, [-(0.5**0.5), -(0.5**0.5), 0.0], atol=1e-5
+    )
     # a given start heading is levelled and normalised
-    np.testing.assert_allclose(pm.init(jnp.zeros(3), jnp.zeros(3),
-                                       jnp.array([0.0, -3.0, 5.0])).heading,
-                               [0.0, -1.0, 0.0])
+    np.testing.assert_allclose(
+        pm.init(jnp.zeros(3), jnp.zeros(3), jnp.array([0.0, -3.0, 5.0])).heading,
+        [0.0, -1.0, 0.0],
+    )
 
 
 # ----------------------------------------------------------------- batching, jit
@@ -372,29 +466,30 @@ def test_vmap_equals_loop(pm, pm_step):
     assert D.position(batch).shape == (4, 3) and D.velocity(batch).shape == (4, 3)
 
 
-def test_jitted_step_does_not_recompile(pm):
-    traces = []
-
-    def step(state, v_cmd):
-        traces.append(1)  # runs only while tracing
-        return pm.step(state, v_cmd)
-
-    jitted = jax.jit(step)
+def test_jitted_step_does_not_recompile(pm, pm_step):
     s = pm.init(jnp.zeros(3), jnp.zeros(3))
-    s = jitted(s, jnp.array([1.0, 0.0, 0.0]))
-    s = jitted(s, jnp.array([0.0, 2.0, -1.0]))
+    s = pm_step(s, jnp.array([1.0, 0.0, 0.0]))
+    s = pm_step(s, jnp.array([0.0, 2.0, -1.0]))
     jax.block_until_ready(s)
-    assert len(traces) == 1 and jitted._cache_size() == 1
+    # one trace and one compiled executable, also across every earlier test's calls
+    assert len(PM_TRACES) == 1 and pm_step._cache_size() == 1
 
 
 # ----------------------------------------------------------------- robustness
 
 
-ADVERSARIAL = np.array([
-    [np.nan, np.nan, np.nan], [np.inf, -np.inf, np.nan], [1e30, -1e30, 1e30],
-    [np.finfo(np.float32).max, 0.0, -np.finfo(np.float32).max], [1.0, 1.0, 1.0],
-    [-np.inf, 1.0, 0.3], [1e-45, -1e-45, 0.0],
-], np.float32)
+ADVERSARIAL = np.array(
+    [
+        [np.nan, np.nan, np.nan],
+        [np.inf, -np.inf, np.nan],
+        [1e30, -1e30, 1e30],
+        [np.finfo(np.float32).max, 0.0, -np.finfo(np.float32).max],
+        [1.0, 1.0, 1.0],
+        [-np.inf, 1.0, 0.3],
+        [1e-45, -1e-45, 0.0],
+    ],
+    np.float32,
+)
 
 
 @pytest.mark.parametrize("name", ["point_mass", "quadrotor"])
@@ -414,7 +509,8 @@ def test_adversarial_actions_no_nan(name, pm, quad, pm_step, quad_step):
         assert math.hypot(v[0], v[1]) <= cfg.v_max_horizontal + 1e-5
         assert abs(v[2]) <= cfg.v_max_vertical
     assert flagged == (100 // len(ADVERSARIAL)) * expected + int(
-        (~np.isfinite(ADVERSARIAL[:100 % len(ADVERSARIAL)])).any(axis=1).sum())
+        (~np.isfinite(ADVERSARIAL[: 100 % len(ADVERSARIAL)])).any(axis=1).sum()
+    )
     # a non-finite command passed straight to step is sanitised too
     state = step(state, jnp.array([np.nan, np.inf, -np.inf]))
     assert all(bool(jnp.all(jnp.isfinite(x))) for x in jax.tree.leaves(state))

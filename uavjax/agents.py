@@ -1,23 +1,23 @@
 """DDPG and TD3 as one set of pure functions over Flax networks and optax.
 
-DDPG is TD3 with one critic, no target-policy smoothing and policy delay 1 (STYLE.md), so
-both come from :func:`make_agent`; only the :class:`AgentConfig` differs
+DDPG is TD3 with one critic, no target-policy smoothing and policy delay 1 (STYLE.md),
+so both come from :func:`make_agent`; only the :class:`AgentConfig` differs
 (``configs/ddpg.yaml``, ``configs/td3.yaml``).
 
-One update (Fujimoto et al. 2018, Algorithm 1 and the authors' reference ``TD3.py``), with
-``k`` the 1-based index of this update:
+One update (Fujimoto et al. 2018, Algorithm 1 and the authors' reference ``TD3.py``),
+with ``k`` the 1-based index of this update:
 
 1. ``a' = clip(actor_target(s') + clip(N(0, σ), -c, c), -1, 1)`` (σ = 0 for DDPG);
 2. ``y = r + γ (1 - done) min_i Q'_i(s', a')`` — ``done`` is terminal only, so time-outs
    bootstrap (see :class:`uavjax.replay.Transition`);
 3. critic step on ``Σ_i mean_batch (Q_i(s, a) - y)²``;
 4. if ``k % policy_delay == 0``: actor step on ``-mean Q_1(s, actor(s))`` using the
-   critic *just updated* in 3, then soft updates ``θ' ← τ θ + (1 - τ) θ'`` of the actor
-   target **and** the critic target. As in the reference implementation both targets move
-   on the delayed schedule (with delay 1, i.e. DDPG, on every update).
+   critic *just updated* in 3, then soft updates ``θ' ← τ θ + (1 - τ) θ'`` of the
+   actor target **and** the critic target. As in the reference implementation both
+   targets move on the delayed schedule (with delay 1, i.e. DDPG, on every update).
 
-The delayed branch is a ``lax.cond`` on the traced counter, so one compiled function serves
-every step.
+The delayed branch is a ``lax.cond`` on the traced counter, so one compiled function
+serves every step.
 """
 
 from __future__ import annotations
@@ -44,11 +44,11 @@ Metrics = dict[str, jax.Array]
 
 @dataclasses.dataclass(frozen=True)
 class AgentConfig:
-    """Hyper-parameters of DDPG / TD3 (defaults: TD3 with the paper's values, SPEC §7)."""
+    """Hyper-parameters of DDPG / TD3 (defaults: TD3, the paper's values, SPEC §7)."""
 
     algo: str = bounded("td3", choices=ALGOS, doc="td3 or ddpg")
-    actor_lr: float = bounded(1e-3, 0.0, lo_open=True, doc="Adam learning rate, actor")
-    critic_lr: float = bounded(1e-4, 0.0, lo_open=True, doc="Adam learning rate, critic")
+    actor_lr: float = bounded(1e-3, 0.0, lo_open=True, doc="Adam lr of the actor")
+    critic_lr: float = bounded(1e-4, 0.0, lo_open=True, doc="Adam lr of the critic")
     gamma: float = bounded(0.98, 0.0, 1.0, doc="discount factor")
     tau: float = bounded(0.02, 0.0, 1.0, lo_open=True, doc="soft target update rate")
     batch_size: int = bounded(256, 1, doc="minibatch size per update")
@@ -65,8 +65,8 @@ class AgentConfig:
 
     def __post_init__(self):
         if self.algo == "ddpg":
-            # DDPG is exactly TD3 with these three settings; anything else is a TD3 variant
-            # and should say so (algo: td3) rather than be logged as DDPG.
+            # DDPG is exactly TD3 with these three settings; anything else is a TD3
+            # variant and should say so (algo: td3) rather than be logged as DDPG.
             for key, want in (("num_critics", 1), ("policy_delay", 1),
                               ("target_noise", 0.0)):
                 if getattr(self, key) != want:
@@ -102,7 +102,8 @@ class AgentState:
 
     Attributes:
       actor_params: Flax variables of the actor (``{"params": ...}``).
-      critic_params: Flax variables of the critic ensemble, leaves ``[num_critics, ...]``.
+      critic_params: Flax variables of the critic ensemble (leaves
+        ``[num_critics, ...]``).
       actor_target: target copy of ``actor_params``.
       critic_target: target copy of ``critic_params``.
       actor_opt: optax state of the actor optimiser.
@@ -131,9 +132,10 @@ class Agent(NamedTuple):
       update: ``(state, batch: Transition [batch], key) -> (state, metrics)``; ``key``
         draws only the target-smoothing noise, as ``jax.random.normal(key, [batch,
         action_dim])``.
-      update_many: ``(state, replay_state, key, num_updates) -> (state, metrics)``: samples
-        ``batch_size`` rows and updates, ``num_updates`` (static) times in a ``lax.scan``;
-        metrics are means over the updates, except ``nonfinite`` (any).
+      update_many: ``(state, replay_state, key, num_updates) -> (state, metrics)``:
+        ``num_updates`` (static) times in a ``lax.scan``, sample ``batch_size`` rows and
+        update. Update ``j`` uses ``k_sample, k_update = split(split(key, U)[j])``.
+        Metrics are means over the updates, except ``nonfinite`` (any).
       config: the config it was built from.
       actor: the actor module (``actor.apply(actor_params, obs)``).
       critic: the critic-ensemble module (``critic.apply(critic_params, obs, action)``
@@ -166,11 +168,11 @@ def make_agent(cfg: AgentConfig, obs_dim: int, action_dim: int) -> Agent:
       action_dim: action size; actions live in ``[-1, 1]^action_dim``.
 
     Metrics returned by ``update`` (scalars): ``critic_loss`` (sum over critics),
-    ``actor_loss`` (``-mean Q_1(s, actor(s))`` with the updated critic, reported on every
-    update, applied only on delayed ones), ``q_mean`` (mean ``Q_i(s, a)`` over critics and
-    batch, before the step), ``target_q`` (mean TD target ``y``), ``critic_grad_norm``,
-    ``actor_updated`` (1.0 on delayed updates) and ``nonfinite`` (bool: a loss is NaN/inf;
-    the trainer stops on it).
+    ``actor_loss`` (``-mean Q_1(s, actor(s))`` with the updated critic, reported on
+    every update, applied only on delayed ones), ``q_mean`` (mean ``Q_i(s, a)`` over
+    critics and batch, before the step), ``target_q`` (mean TD target ``y``),
+    ``critic_grad_norm`` (before clipping), ``actor_updated`` (1.0 on delayed updates)
+    and ``nonfinite`` (bool: a loss is NaN/inf; the trainer stops on it).
     """
     actor = Actor(action_dim, cfg.actor_hidden)
     critic = CriticEnsemble(cfg.num_critics, cfg.critic_hidden)
@@ -213,7 +215,7 @@ def make_agent(cfg: AgentConfig, obs_dim: int, action_dim: int) -> Agent:
             noise = jnp.clip(noise, -cfg.target_noise_clip, cfg.target_noise_clip)
             next_action = jnp.clip(next_action + noise, -1.0, 1.0)
         next_q = critic.apply(state.critic_target, batch.next_obs, next_action)
-        target = reward + cfg.gamma * not_done * next_q[0]
+        target = reward + cfg.gamma * not_done * jnp.min(next_q, axis=0)
         target = jax.lax.stop_gradient(target)
 
         def critic_loss_fn(critic_params):

@@ -71,60 +71,98 @@ class DynamicsConfig:
 
     model: str = bounded("point_mass", choices=MODELS, doc="dynamics model")
     control_dt: float = bounded(0.5, 0.0, 10.0, lo_open=True, doc="control period (s)")
-    physics_dt: float = bounded(0.05, 0.0, 1.0, lo_open=True,
-                                doc="point-mass physics sub-step (s)")
-    quad_physics_dt: float = bounded(0.005, 0.0, 0.05, lo_open=True,
-                                     doc="quadrotor physics sub-step (s)")
-    accel_max: float = bounded(1.0, 0.0, doc="commanded-velocity change per step per "
-                               "unit action (m/s)")
-    v_max_horizontal: float = bounded(10.0, 0.0, lo_open=True,
-                                      doc="horizontal speed limit (m/s)")
-    v_max_vertical: float = bounded(3.0, 0.0, lo_open=True,
-                                    doc="vertical speed limit (m/s)")
+    physics_dt: float = bounded(
+        0.05, 0.0, 1.0, lo_open=True, doc="point-mass physics sub-step (s)"
+    )
+    quad_physics_dt: float = bounded(
+        0.005, 0.0, 0.05, lo_open=True, doc="quadrotor physics sub-step (s)"
+    )
+    accel_max: float = bounded(
+        1.0, 0.0, doc="commanded-velocity change per step per unit action (m/s)"
+    )
+    v_max_horizontal: float = bounded(
+        10.0, 0.0, lo_open=True, doc="horizontal speed limit (m/s)"
+    )
+    v_max_vertical: float = bounded(
+        3.0, 0.0, lo_open=True, doc="vertical speed limit (m/s)"
+    )
     mass: float = bounded(1.0, 0.0, lo_open=True, doc="UAV mass (kg)")
     gravity: float = bounded(9.81, 0.0, doc="gravitational acceleration (m/s²)")
-    velocity_gain: float = bounded(10.0, 0.0, lo_open=True,
-                                   doc="point-mass servo gain kv/m (1/s)")
-    geom_radius: float = bounded(0.1, 0.0, lo_open=True,
-                                 doc="visual sphere radius (m); collision is analytic")
-    heading_min_speed: float = bounded(0.1, 0.0, lo_open=True,
-                                       doc="heading kept below this horizontal speed")
-    quad_arm_length: float = bounded(0.17, 0.0, lo_open=True,
-                                     doc="centre-to-rotor distance (m), X layout")
+    velocity_gain: float = bounded(
+        10.0, 0.0, lo_open=True, doc="point-mass servo gain kv/m (1/s)"
+    )
+    geom_radius: float = bounded(
+        0.1, 0.0, lo_open=True, doc="visual sphere radius (m); collision is analytic"
+    )
+    heading_min_speed: float = bounded(
+        0.1, 0.0, lo_open=True, doc="heading kept below this horizontal speed"
+    )
+    quad_arm_length: float = bounded(
+        0.17, 0.0, lo_open=True, doc="centre-to-rotor distance (m), X layout"
+    )
     quad_inertia: tuple[float, float, float] = bounded(
-        (0.0049, 0.0049, 0.0088), 0.0, lo_open=True,
-        doc="principal inertia Ixx, Iyy, Izz (kg m²)")
-    quad_thrust_to_weight: float = bounded(2.5, 1.0, lo_open=True,
-                                           doc="total max thrust / weight")
-    quad_yaw_moment_coef: float = bounded(0.016, 0.0, lo_open=True,
-                                          doc="rotor yaw reaction torque / thrust (m)")
-    quad_velocity_gain: float = bounded(4.0, 0.0, lo_open=True,
-                                        doc="velocity loop P gain (1/s)")
-    quad_max_tilt_deg: float = bounded(35.0, 0.0, 80.0, lo_open=True,
-                                       doc="maximum commanded tilt (deg)")
-    quad_accel_max_vertical: float = bounded(5.0, 0.0, lo_open=True,
-                                             doc="vertical acceleration limit (m/s²)")
-    quad_attitude_gain: float = bounded(200.0, 0.0, lo_open=True,
-                                        doc="roll/pitch P gain (1/s²)")
-    quad_rate_gain: float = bounded(24.0, 0.0, lo_open=True,
-                                    doc="roll/pitch rate D gain (1/s)")
+        (0.0049, 0.0049, 0.0088),
+        0.0,
+        lo_open=True,
+        doc="principal inertia Ixx, Iyy, Izz (kg m²)",
+    )
+    quad_thrust_to_weight: float = bounded(
+        2.5, 1.0, lo_open=True, doc="total max thrust / weight"
+    )
+    quad_yaw_moment_coef: float = bounded(
+        0.016, 0.0, lo_open=True, doc="rotor yaw reaction torque / thrust (m)"
+    )
+    quad_velocity_gain: float = bounded(
+        4.0, 0.0, lo_open=True, doc="velocity loop P gain (1/s)"
+    )
+    quad_max_tilt_deg: float = bounded(
+        35.0, 0.0, 80.0, lo_open=True, doc="maximum commanded tilt (deg)"
+    )
+    quad_accel_max_vertical: float = bounded(
+        5.0, 0.0, lo_open=True, doc="vertical acceleration limit (m/s²)"
+    )
+    quad_attitude_gain: float = bounded(
+        200.0, 0.0, lo_open=True, doc="roll/pitch P gain (1/s²)"
+    )
+    quad_rate_gain: float = bounded(
+        24.0, 0.0, lo_open=True, doc="roll/pitch rate D gain (1/s)"
+    )
     quad_yaw_gain: float = bounded(9.0, 0.0, lo_open=True, doc="yaw P gain (1/s²)")
-    quad_yaw_rate_gain: float = bounded(6.0, 0.0, lo_open=True,
-                                        doc="yaw rate D gain (1/s)")
-    quad_yaw_error_max: float = bounded(0.5, 0.0, math.pi, lo_open=True,
-                                        doc="yaw error clip (rad), bounds yaw torque")
+    quad_yaw_rate_gain: float = bounded(
+        6.0, 0.0, lo_open=True, doc="yaw rate D gain (1/s)"
+    )
+    quad_yaw_error_max: float = bounded(
+        0.5, 0.0, math.pi, lo_open=True, doc="yaw error clip (rad), bounds yaw torque"
+    )
 
     def __post_init__(self) -> None:
         if self.quad_accel_max_vertical >= self.gravity > 0.0:
             raise ConfigError(
                 f"quad_accel_max_vertical: must be < gravity ({self.gravity}) so the "
-                f"thrust stays upward, got {self.quad_accel_max_vertical}")
+                f"thrust stays upward, got {self.quad_accel_max_vertical}"
+            )
+        if self.model == "quadrotor":
+            # Semi-implicit Euler on e'' = −kp·e − kd·e' is stable iff h·kd < 2 and
+            # h²·kp < 4 − 2·h·kd; demand it at twice the step, for margin against
+            # rotor saturation and loop coupling.
+            h = 2.0 * self.quad_physics_dt
+            for kp, kd in (
+                (self.quad_attitude_gain, self.quad_rate_gain),
+                (self.quad_yaw_gain, self.quad_yaw_rate_gain),
+            ):
+                if not (h * kd < 2.0 and h * h * kp < 4.0 - 2.0 * h * kd):
+                    raise ConfigError(
+                        f"quad_physics_dt: {self.quad_physics_dt} is too large for "
+                        f"attitude gains kp={kp}, kd={kd} (need 2·dt·kd < 2 and "
+                        "(2·dt)²·kp < 4 − 4·dt·kd)"
+                    )
         name = "physics_dt" if self.model == "point_mass" else "quad_physics_dt"
         ratio = self.control_dt / getattr(self, name)
         if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-6 * ratio:
             raise ConfigError(
                 f"{name}: control_dt={self.control_dt} is not a whole multiple of "
-                f"{name}={getattr(self, name)}")
+                f"{name}={getattr(self, name)}"
+            )
 
     @property
     def timestep(self) -> float:
@@ -210,14 +248,18 @@ def clip_velocity(v: jax.Array, cfg: DynamicsConfig) -> jax.Array:
     """
     v = jnp.where(jnp.isfinite(v), v, 0.0)
     speed = jnp.linalg.norm(v[:2])
-    scale = jnp.where(speed > cfg.v_max_horizontal,
-                      cfg.v_max_horizontal / jnp.maximum(speed, 1e-12), 1.0)
+    scale = jnp.where(
+        speed > cfg.v_max_horizontal,
+        cfg.v_max_horizontal / jnp.maximum(speed, 1e-12),
+        1.0,
+    )
     vz = jnp.clip(v[2], -cfg.v_max_vertical, cfg.v_max_vertical)
     return jnp.concatenate([v[:2] * scale, vz[None]])
 
 
-def command_update(v_cmd: jax.Array, action: jax.Array,
-                   cfg: DynamicsConfig) -> tuple[jax.Array, jax.Array]:
+def command_update(
+    v_cmd: jax.Array, action: jax.Array, cfg: DynamicsConfig
+) -> tuple[jax.Array, jax.Array]:
     """The next commanded velocity: ``clip(v_cmd + clip(a, −1, 1) · accel_max)``.
 
     Args:
@@ -251,8 +293,9 @@ def _level_unit(heading: jax.Array) -> jax.Array:
     heading = jnp.where(jnp.isfinite(heading), heading, 0.0)
     norm = jnp.linalg.norm(heading[:2])
     ok = norm > 1e-6
-    h_xy = jnp.where(ok, heading[:2] / jnp.where(ok, norm, 1.0),
-                     jnp.array([1.0, 0.0], heading.dtype))
+    h_xy = jnp.where(
+        ok, heading[:2] / jnp.where(ok, norm, 1.0), jnp.array([1.0, 0.0], heading.dtype)
+    )
     return jnp.concatenate([h_xy, jnp.zeros((1,), heading.dtype)])
 
 
@@ -281,14 +324,19 @@ def point_mass_mjcf(cfg: DynamicsConfig) -> str:
     m, r = cfg.mass, cfg.geom_radius
     inertia = 0.4 * m * r * r  # a solid sphere's; no rotational dof uses it
     kv = m * cfg.velocity_gain
+    diag = " ".join([_f(inertia)] * 3)
     joints = "".join(
         f'      <joint name="{n}" type="slide" axis="{a}"/>\n'
-        for n, a in (("x", "1 0 0"), ("y", "0 1 0"), ("z", "0 0 1")))
-    actuators = "".join(f'    <velocity name="v{n}" joint="{n}" kv="{_f(kv)}"/>\n'
-                        for n in "xyz")
-    return _header("uav_point_mass", "implicitfast", cfg) + f"""  <worldbody>
+        for n, a in (("x", "1 0 0"), ("y", "0 1 0"), ("z", "0 0 1"))
+    )
+    actuators = "".join(
+        f'    <velocity name="v{n}" joint="{n}" kv="{_f(kv)}"/>\n' for n in "xyz"
+    )
+    return (
+        _header("uav_point_mass", "implicitfast", cfg)
+        + f"""  <worldbody>
     <body name="uav" gravcomp="1">
-{joints}      <inertial pos="0 0 0" mass="{_f(m)}" diaginertia="{_f(inertia)} {_f(inertia)} {_f(inertia)}"/>
+{joints}      <inertial pos="0 0 0" mass="{_f(m)}" diaginertia="{diag}"/>
       <geom name="uav" type="sphere" size="{_f(r)}" material="uav"/>
     </body>
   </worldbody>
@@ -296,12 +344,14 @@ def point_mass_mjcf(cfg: DynamicsConfig) -> str:
 {actuators}  </actuator>
 </mujoco>
 """
+    )
 
 
 def _rotors(cfg: DynamicsConfig) -> tuple[np.ndarray, np.ndarray]:
     """Rotor positions ``[4, 2]`` (body x, y; X layout) and spin signs ``[4]``."""
     corners = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])
-    return cfg.quad_arm_length / math.sqrt(2.0) * corners, np.array([1.0, -1.0, 1.0, -1.0])
+    spin = np.array([1.0, -1.0, 1.0, -1.0])
+    return cfg.quad_arm_length / math.sqrt(2.0) * corners, spin
 
 
 def rotor_thrust_max(cfg: DynamicsConfig) -> float:
@@ -314,25 +364,32 @@ def quadrotor_mjcf(cfg: DynamicsConfig) -> str:
     xy, spin = _rotors(cfg)
     ixx, iyy, izz = cfg.quad_inertia
     arm, fmax, c = cfg.quad_arm_length, rotor_thrust_max(cfg), cfg.quad_yaw_moment_coef
+    diag, half = f"{_f(ixx)} {_f(iyy)} {_f(izz)}", _f(0.5 * arm)
     sites = "".join(
         f'      <site name="rotor{i}" pos="{_f(x)} {_f(y)} 0"/>\n'
-        f'      <geom type="cylinder" size="{_f(0.3 * arm)} 0.005" pos="{_f(x)} {_f(y)} 0.01"'
-        f' material="uav" mass="0"/>\n'
-        for i, (x, y) in enumerate(xy))
+        f'      <geom type="cylinder" size="{_f(0.3 * arm)} 0.005"'
+        f' pos="{_f(x)} {_f(y)} 0.01" material="uav" mass="0"/>\n'
+        for i, (x, y) in enumerate(xy)
+    )
     motors = "".join(
         f'    <motor name="rotor{i}" site="rotor{i}" gear="0 0 1 0 0 {_f(s * c)}"'
-        f' ctrlrange="0 {_f(fmax)}"/>\n' for i, s in enumerate(spin))
-    return _header("uav_quadrotor", "Euler", cfg) + f"""  <worldbody>
+        f' ctrlrange="0 {_f(fmax)}"/>\n'
+        for i, s in enumerate(spin)
+    )
+    return (
+        _header("uav_quadrotor", "Euler", cfg)
+        + f"""  <worldbody>
     <body name="uav">
       <freejoint name="root"/>
-      <inertial pos="0 0 0" mass="{_f(cfg.mass)}" diaginertia="{_f(ixx)} {_f(iyy)} {_f(izz)}"/>
-      <geom name="uav" type="box" size="{_f(0.5 * arm)} {_f(0.5 * arm)} 0.02" material="uav"/>
+      <inertial pos="0 0 0" mass="{_f(cfg.mass)}" diaginertia="{diag}"/>
+      <geom name="uav" type="box" size="{half} {half} 0.02" material="uav"/>
 {sites}    </body>
   </worldbody>
   <actuator>
 {motors}  </actuator>
 </mujoco>
 """
+    )
 
 
 # --------------------------------------------------------------------------- control
@@ -341,16 +398,18 @@ def quadrotor_mjcf(cfg: DynamicsConfig) -> str:
 def _quat_to_mat(q: jax.Array) -> jax.Array:
     """Rotation matrix ``[3, 3]`` (body → world) of a quaternion ``[4]`` (w, x, y, z)."""
     w, x, y, z = q / jnp.linalg.norm(q)
-    return jnp.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
+    return jnp.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def make_quadrotor_control(
-        cfg: DynamicsConfig) -> Callable[[jax.Array, jax.Array, jax.Array, jax.Array],
-                                        jax.Array]:
+    cfg: DynamicsConfig,
+) -> Callable[[jax.Array, jax.Array, jax.Array, jax.Array], jax.Array]:
     """The cascaded quadrotor controller ``(qpos [7], qvel [6], v_cmd [3], heading [3])
     -> rotor thrusts [4]`` (N), with all constants taken from ``cfg``."""
     xy, spin = _rotors(cfg)
@@ -364,15 +423,17 @@ def make_quadrotor_control(
     tan_tilt = math.tan(math.radians(cfg.quad_max_tilt_deg))
     fmax = rotor_thrust_max(cfg)
 
-    def control(qpos: jax.Array, qvel: jax.Array, v_cmd: jax.Array,
-                heading: jax.Array) -> jax.Array:
+    def control(
+        qpos: jax.Array, qvel: jax.Array, v_cmd: jax.Array, heading: jax.Array
+    ) -> jax.Array:
         rot = _quat_to_mat(qpos[3:7])
         omega = qvel[3:6]  # body frame
         # Velocity loop → desired acceleration, limited so the thrust stays upward and
         # inside the tilt cone.
         acc = cfg.quad_velocity_gain * (v_cmd - qvel[:3])
-        acc_z = jnp.clip(acc[2], -cfg.quad_accel_max_vertical,
-                         cfg.quad_accel_max_vertical)
+        acc_z = jnp.clip(
+            acc[2], -cfg.quad_accel_max_vertical, cfg.quad_accel_max_vertical
+        )
         acc_xy_max = (g + acc_z) * tan_tilt
         acc_xy_norm = jnp.linalg.norm(acc[:2])
         acc_xy = acc[:2] * jnp.minimum(1.0, acc_xy_max / jnp.maximum(acc_xy_norm, 1e-9))
@@ -419,17 +480,20 @@ def make_dynamics(cfg: DynamicsConfig) -> Dynamics:
     if quad:
         control = make_quadrotor_control(cfg)
     else:
+
         def control(qpos, qvel, v_cmd, heading):
             del qpos, qvel, heading
             return v_cmd
 
-    def init(pos: jax.Array, vel: jax.Array,
-             heading: jax.Array | None = None) -> DynState:
+    def init(
+        pos: jax.Array, vel: jax.Array, heading: jax.Array | None = None
+    ) -> DynState:
         """State at ``pos [3]`` with velocity ``vel [3]``, heading ``[3]`` (default +x)."""
         pos = jnp.asarray(pos, dtype)
         vel = jnp.asarray(vel, dtype)
-        heading = _level_unit(jnp.asarray([1.0, 0.0, 0.0] if heading is None else
-                                          heading, dtype))
+        heading = _level_unit(
+            jnp.asarray([1.0, 0.0, 0.0] if heading is None else heading, dtype)
+        )
         if quad:
             half_yaw = 0.5 * jnp.arctan2(heading[1], heading[0])
             quat = jnp.array([jnp.cos(half_yaw), 0.0, 0.0, jnp.sin(half_yaw)], dtype)
@@ -456,5 +520,12 @@ def make_dynamics(cfg: DynamicsConfig) -> Dynamics:
         heading = update_heading(state.heading, data.qvel[:3], min_speed)
         return DynState(qpos=data.qpos, qvel=data.qvel, ctrl=data.ctrl, heading=heading)
 
-    return Dynamics(config=cfg, model=model, mjx_model=mjx_model, init=init, step=step,
-                    control=control, to_data=to_data)
+    return Dynamics(
+        config=cfg,
+        model=model,
+        mjx_model=mjx_model,
+        init=init,
+        step=step,
+        control=control,
+        to_data=to_data,
+    )

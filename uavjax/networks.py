@@ -4,8 +4,8 @@ Initialisation (SPEC §7 leaves it open; we follow the DDPG paper, Lillicrap et 
 §7, which is also what PyTorch's ``nn.Linear`` default gives the hidden layers):
 
 * hidden layers: kernel and bias ``U(-1/sqrt(fan_in), 1/sqrt(fan_in))``;
-* output layer: kernel and bias ``U(-3e-3, 3e-3)``, so the initial policy outputs are near
-  zero (tanh not saturated) and the initial Q estimates are near zero.
+* output layer: kernel and bias ``U(-3e-3, 3e-3)``, so the initial policy outputs are
+  near zero (tanh not saturated) and the initial Q estimates are near zero.
 
 All modules accept any number of leading batch dims: ``obs`` ``[..., obs_dim]``.
 """
@@ -42,7 +42,7 @@ class MLP(nn.Module):
     """ReLU MLP with fan-in uniform hidden layers and a small-uniform output layer.
 
     Attributes:
-      hidden: widths of the hidden layers; layers are named ``hidden_0 …``, then ``out``.
+      hidden: widths of the hidden layers, named ``hidden_0 …``; then ``out``.
       out_dim: width of the (linear) output layer.
       final_scale: half-width of the output layer's uniform init.
     """
@@ -115,7 +115,7 @@ class CriticEnsemble(nn.Module):
 
     @nn.compact
     def __call__(self, obs: jax.Array, action: jax.Array) -> jax.Array:
-        """``obs [..., obs_dim]``, ``action [..., action_dim]`` → ``q [num_critics, ...]``."""
+        """``obs [..., obs_dim]``, ``action [..., action_dim]`` → ``[num_critics, ...]``."""
         ensemble = nn.vmap(
             Critic,
             variable_axes={"params": 0},

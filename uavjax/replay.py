@@ -1,8 +1,9 @@
 """A functional, device-resident ring buffer of transitions.
 
-All state lives in a :class:`ReplayState` pytree (no Python-side counters), so adding and
-sampling are pure functions that can be jitted, scanned and checkpointed like any other
-array. The buffer holds any pytree of arrays; its rows are usually :class:`Transition`\\ s.
+All state lives in a :class:`ReplayState` pytree (no Python-side counters), so adding
+and sampling are pure functions that can be jitted, scanned and checkpointed like any
+other array. The buffer holds any pytree of arrays; its rows are usually
+:class:`Transition` items.
 """
 
 from __future__ import annotations
@@ -21,12 +22,13 @@ class Transition(NamedTuple):
       obs: ``[..., obs_dim]`` observation before the step.
       action: ``[..., action_dim]`` action taken, in ``[-1, 1]``.
       reward: ``[...]`` reward received.
-      next_obs: ``[..., obs_dim]`` observation after the step — the true next state, taken
-        *before* any auto-reset, so it is also right at a time-out.
-      done: ``[...]`` 1.0 if the step ended the episode in a *terminal* state (collision,
-        target reached, out of range) and 0.0 otherwise. A time-out (truncation at the step
-        limit) is **not** terminal: ``done`` stays 0 there, so the TD target keeps
-        bootstrapping from ``next_obs`` — the episode was cut, not finished.
+      next_obs: ``[..., obs_dim]`` observation after the step — the true next state,
+        taken *before* any auto-reset, so it is also right at a time-out.
+      done: ``[...]`` 1.0 if the step ended the episode in a *terminal* state
+        (collision, target reached, out of range) and 0.0 otherwise. A time-out
+        (truncation at the step limit) is **not** terminal: ``done`` stays 0 there, so
+        the TD target keeps bootstrapping from ``next_obs`` — the episode was cut, not
+        finished.
     """
 
     obs: jax.Array
@@ -60,7 +62,7 @@ def replay_init(capacity: int, example_transition: Any) -> ReplayState:
     Args:
       capacity: number of rows (static, > 0).
       example_transition: one *unbatched* item (a pytree of arrays or
-        ``jax.ShapeDtypeStruct``\\ s); each leaf of shape ``s`` becomes a zero array
+        ``jax.ShapeDtypeStruct`` leaves); each leaf of shape ``s`` becomes a zero array
         ``[capacity, *s]`` of the same dtype.
     """
     if capacity <= 0:
@@ -74,7 +76,7 @@ def replay_init(capacity: int, example_transition: Any) -> ReplayState:
 
 
 def replay_add(state: ReplayState, transitions: Any) -> ReplayState:
-    """Writes a batch of ``N`` items at once, wrapping around and overwriting the oldest.
+    """Writes a batch of ``N`` items at once, wrapping round over the oldest ones.
 
     Args:
       state: the buffer.
@@ -104,7 +106,7 @@ def replay_sample(state: ReplayState, key: jax.Array, batch_size: int) -> Any:
     """``batch_size`` items drawn uniformly, with replacement, from the filled rows.
 
     Args:
-      state: the buffer; must hold at least one item (an empty buffer returns zero rows).
+      state: the buffer; must hold at least one item (an empty one gives zero rows).
       key: PRNG key.
       batch_size: static number of items.
 

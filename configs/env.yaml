@@ -1,0 +1,57 @@
+# Every environment constant with its default (SPEC §2–§6). A scene preset
+# (configs/urban.yaml, …) is merged over this file, then --config, then overrides.
+obs: sensors              # sensors (20 values) | depth (49 with the encoder)
+max_steps: 600            # time-out (truncation, not terminal)
+arrival_radius: 10.0      # arrival within this distance of the target (m)
+uav_radius: 0.5           # the UAV is a sphere of this radius for collisions (m)
+random_scene: false       # true: a fresh scene (from the same preset) every episode
+sensors:
+  range: 30.0             # range sensors read at most this (m)
+  depth_width: 48
+  depth_height: 48
+  depth_fov_deg: 90.0     # horizontal field of view of the pinhole depth camera
+  depth_max: 20.0         # depth clipped here and scaled to [0, 1]
+  range_noise_std: 0.0    # Gaussian noise on range readings (m)
+  dropout_prob: 0.0       # chance a reading drops out (reads max range)
+  max_boxes: 16           # broad phase: nearest obstacles kept per position
+  max_cylinders: 16
+dynamics:
+  model: point_mass       # point_mass | quadrotor
+  control_dt: 0.5         # control period (s)
+  physics_dt: 0.05        # point-mass MJX sub-step (s)
+  quad_physics_dt: 0.005  # quadrotor MJX sub-step (s)
+  accel_max: 1.0          # commanded-velocity change per step per unit action (m/s)
+  v_max_horizontal: 10.0  # (m/s)
+  v_max_vertical: 3.0     # (m/s)
+  mass: 1.0               # (kg)
+  velocity_gain: 10.0     # point-mass velocity servo gain kv / m (1/s)
+rewards:
+  kind: paper             # paper (eq. 3–9 exactly) | progress (adds potential shaping)
+  arrival: 8.0            # σ
+  collision: -12.0        # η
+  out_of_range: -12.0     # η
+  yaw_threshold_deg: 15.0 # ψ
+  yaw_coef: 0.4           # ξ
+  wander_coef: 0.02       # δ
+  wander_lambda: 100.0    # λ (m)
+  height_beta1: 10.0      # β₁ (m)
+  height_beta2: 20.0      # β₂ (m)
+  height_alpha1: 0.1      # α₁
+  height_alpha2: 0.2      # α₂
+  sec_xi1_deg: 10.0       # ξ₁ of r_sec (the paper gives no numbers)
+  sec_xi2_deg: 30.0       # ξ₂
+  sec_mu1: 0.05           # μ₁
+  sec_mu2: 0.15           # μ₂
+  progress_scale: 10.0    # Φ = −distance / scale (kind: progress)
+  progress_gamma: 0.98    # γ of the shaping term (match the agent's discount)
+avoidance:
+  source: none            # none | expert | classifier (set by --avoidance)
+  beta_sec: 25.0          # free-sensor threshold β (urban 25 m, rural/forest 10 m)
+  sec_distance: 30.0      # secondary target this far along the chosen sensor (m)
+  sec_reached_radius: 5.0 # a new secondary target once within this (m)
+  leave_range: 30.0       # f returns to 0 when no horizontal reading is below this
+  latch: true
+  history: 5              # feature vectors the classifier sees
+  threshold: 0.5          # P(avoidance) threshold
+  expert_lookahead: 40.0  # expert rule: blocked within this distance ahead (m)
+  expert_climb: 5.0       # ... and still blocked this much higher (m)

@@ -1,0 +1,14 @@
+# The training loop (uavjax.training.TrainConfig). Agent hyper-parameters live in
+# configs/td3.yaml and configs/ddpg.yaml; the environment in configs/env.yaml + preset.
+num_envs: 64              # envs stepped together (--num-envs)
+total_episodes: 1500      # finished episodes across all envs (the paper's budget)
+seed: 0
+updates_per_iter: 8       # gradient updates per iteration of N env steps (U)
+warmup_steps: 5000        # transitions of uniform random actions before learning
+buffer_capacity: 200000   # replay buffer rows (kept on the device, checkpointed)
+chunk_iters: 50           # iterations per jitted chunk (one log line per chunk)
+checkpoint_every: 10      # chunks between checkpoints
+ma_alpha: 0.05            # ma-reward ← (1 − α)·ma + α·episode return (paper fig. 7)
+eval_trials: 100          # evaluation trials after training (SPEC §10)
+eval_seed: 12345          # fixed evaluation seed
+max_env_steps: 0          # also stop after this many env steps (0: no limit)

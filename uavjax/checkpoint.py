@@ -1,0 +1,67 @@
+"""Atomic, periodic checkpoints of a training run with orbax.
+
+A checkpoint holds the whole :class:`uavjax.training.TrainState` — agent parameters,
+target networks, optimiser states, the replay buffer, every env's state, the PRNG keys
+and the counters — plus a small JSON record of the Python-side loop (chunk index,
+episodes, ma-reward). orbax writes each step to a temporary directory and renames it
+when complete, so a run killed mid-save keeps its previous checkpoint intact.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import orbax.checkpoint as ocp
+
+
+def _is_key(x: Any) -> bool:
+    return isinstance(x, jax.Array) and jnp.issubdtype(x.dtype, jax.dtypes.prng_key)
+
+
+def _keys_to_data(tree: Any) -> Any:
+    """Typed PRNG keys → their raw uint32 data (orbax stores plain arrays)."""
+    return jax.tree.map(lambda x: jax.random.key_data(x) if _is_key(x) else x, tree)
+
+
+def _data_to_keys(tree: Any, like: Any) -> Any:
+    return jax.tree.map(lambda x, ref: jax.random.wrap_key_data(x) if _is_key(ref)
+                        else x, tree, like)
+
+
+class Checkpointer:
+    """Saves and restores ``(state, meta)`` pairs under ``directory`` (keeps the last 2)."""
+
+    def __init__(self, directory: str | Path, max_to_keep: int = 2):
+        self.directory = Path(directory).resolve()
+        self.manager = ocp.CheckpointManager(
+            self.directory,
+            options=ocp.CheckpointManagerOptions(max_to_keep=max_to_keep, create=True),
+            item_names=("state", "meta"))
+
+    def latest_step(self) -> int | None:
+        """Step of the newest complete checkpoint, or None."""
+        return self.manager.latest_step()
+
+    def save(self, step: int, state: Any, meta: dict[str, Any]) -> None:
+        """Writes checkpoint ``step`` and waits until it is complete on disk."""
+        self.manager.save(step, args=ocp.args.Composite(
+            state=ocp.args.StandardSave(_keys_to_data(state)),
+            meta=ocp.args.JsonSave(meta)))
+        self.manager.wait_until_finished()
+
+    def restore(self, like: Any, step: int | None = None) -> tuple[Any, dict[str, Any]]:
+        """Restores ``(state, meta)``; ``like`` is a concrete state of the same structure."""
+        step = self.latest_step() if step is None else step
+        if step is None:
+            raise FileNotFoundError(f"no checkpoint in {self.directory}")
+        abstract = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype),
+                                _keys_to_data(like))
+        restored = self.manager.restore(step, args=ocp.args.Composite(
+            state=ocp.args.StandardRestore(abstract), meta=ocp.args.JsonRestore()))
+        return _data_to_keys(restored["state"], like), dict(restored["meta"])
+
+    def close(self) -> None:
+        self.manager.close()

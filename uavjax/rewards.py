@@ -1,0 +1,118 @@
+"""Reward terms of the paper (eq. 3–9), each a pure function with its constants in config.
+
+Sparse: arrival +σ, collision η, out of range η. Non-sparse per step: yaw penalty (eq. 3),
+wander penalty (eq. 4–5), height penalty (eq. 6); in the avoidance state the yaw penalty is
+replaced by the secondary-target reward r_sec (eq. 8–9).
+
+The default ``kind: paper`` is exactly these terms. ``kind: progress`` adds a potential-based
+shaping term F = γ·Φ(s′) − Φ(s) with Φ = −distance / scale, which leaves the optimal policy
+unchanged (Ng et al., 1999); it exists because, summed over a long episode, the per-step
+penalties can exceed the collision penalty, so an agent may learn that crashing early pays.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+
+from uavjax.config import bounded
+
+REWARD_KINDS = ("paper", "progress")
+
+
+@dataclasses.dataclass(frozen=True)
+class RewardConfig:
+    """Reward constants (SPEC §5, §6); defaults are the paper's."""
+
+    kind: str = bounded("paper", choices=REWARD_KINDS, doc="paper | progress")
+    arrival: float = bounded(8.0, doc="σ, arrival reward")
+    collision: float = bounded(-12.0, doc="η, collision penalty")
+    out_of_range: float = bounded(-12.0, doc="η, out-of-range penalty")
+    yaw_threshold_deg: float = bounded(15.0, 0.0, 180.0, doc="ψ (deg)")
+    yaw_coef: float = bounded(0.4, 0.0, doc="ξ")
+    wander_coef: float = bounded(0.02, 0.0, doc="δ")
+    wander_lambda: float = bounded(100.0, 0.0, lo_open=True, doc="λ (m)")
+    height_beta1: float = bounded(10.0, 0.0, doc="β₁ (m)")
+    height_beta2: float = bounded(20.0, 0.0, doc="β₂ (m)")
+    height_alpha1: float = bounded(0.1, 0.0, doc="α₁")
+    height_alpha2: float = bounded(0.2, 0.0, doc="α₂")
+    sec_xi1_deg: float = bounded(10.0, 0.0, 180.0, doc="ξ₁ (deg) of r_sec")
+    sec_xi2_deg: float = bounded(30.0, 0.0, 180.0, doc="ξ₂ (deg) of r_sec")
+    sec_mu1: float = bounded(0.05, doc="μ₁ of r_sec")
+    sec_mu2: float = bounded(0.15, doc="μ₂ of r_sec")
+    progress_scale: float = bounded(10.0, 0.0, lo_open=True,
+                                    doc="Φ = −distance / scale (m), kind progress")
+    progress_gamma: float = bounded(0.98, 0.0, 1.0, doc="γ of the shaping term")
+
+
+def yaw_penalty(yaw_deg: jax.Array, cfg: RewardConfig) -> jax.Array:
+    """Eq. 3: 0 if |yaw| < ψ else −ξ·|yaw|/180. ``yaw_deg`` in degrees, any shape."""
+    a = jnp.abs(yaw_deg)
+    return jnp.where(a < cfg.yaw_threshold_deg, 0.0, -cfg.yaw_coef * a / 180.0)
+
+
+def wander_penalty(distance: jax.Array, cfg: RewardConfig) -> jax.Array:
+    """Eq. 4–5: −δ·λ / max(d, λ), d the distance to the target (m)."""
+    return -cfg.wander_coef * cfg.wander_lambda / jnp.maximum(distance, cfg.wander_lambda)
+
+
+def height_penalty(dz: jax.Array, cfg: RewardConfig) -> jax.Array:
+    """Eq. 6: 0 if |Δz| < β₁, −α₁ if < β₂, else −α₂; Δz the height difference (m)."""
+    a = jnp.abs(dz)
+    return jnp.where(a < cfg.height_beta1, 0.0,
+                     jnp.where(a < cfg.height_beta2, -cfg.height_alpha1,
+                               -cfg.height_alpha2))
+
+
+def secondary_reward(s_yaw_deg: jax.Array, has_target: jax.Array,
+                     cfg: RewardConfig) -> jax.Array:
+    """Eq. 8: μ₂ if |s_yaw| < ξ₁, μ₁ if < ξ₂, else 0; 0 without a secondary target."""
+    a = jnp.abs(s_yaw_deg)
+    r = jnp.where(a < cfg.sec_xi1_deg, cfg.sec_mu2,
+                  jnp.where(a < cfg.sec_xi2_deg, cfg.sec_mu1, 0.0))
+    return jnp.where(has_target, r, 0.0)
+
+
+def progress_term(dist_before: jax.Array, dist_after: jax.Array,
+                  cfg: RewardConfig) -> jax.Array:
+    """Potential-based shaping γ·Φ(s′) − Φ(s), Φ = −d / scale (0 unless kind=progress)."""
+    phi0 = -dist_before / cfg.progress_scale
+    phi1 = -dist_after / cfg.progress_scale
+    shaped = cfg.progress_gamma * phi1 - phi0
+    return shaped if cfg.kind == "progress" else jnp.zeros_like(shaped)
+
+
+def step_reward(*, yaw_deg, distance, dz, s_yaw_deg, has_sec_target, avoiding,
+                dist_before, arrived, collided, out_of_range,
+                cfg: RewardConfig) -> tuple[jax.Array, dict[str, jax.Array]]:
+    """The total reward of one step and every term by name (``reward/<term>``).
+
+    Normal state (eq. 7): r = r_wand + r_yaw + r_z. Avoidance state (eq. 9):
+    r = r_sec + r_z + r_wand. Sparse terms are added on the step that ends the episode;
+    a collision or out-of-range step gets no arrival reward.
+
+    Args (all scalars ``[]`` for one UAV):
+      yaw_deg: angle between heading and target bearing (deg).
+      distance: distance to the target after the step (m).
+      dz: height difference to the target (m).
+      s_yaw_deg, has_sec_target: angle to the secondary target, and whether one exists.
+      avoiding: the avoidance flag f (bool).
+      dist_before: distance to the target before the step (for the progress term).
+      arrived, collided, out_of_range: events of this step (bool).
+    """
+    failed = collided | out_of_range
+    terms = {
+        "yaw": jnp.where(avoiding, 0.0, yaw_penalty(yaw_deg, cfg)),
+        "sec": jnp.where(avoiding, secondary_reward(s_yaw_deg, has_sec_target, cfg), 0.0),
+        "wander": wander_penalty(distance, cfg),
+        "height": height_penalty(dz, cfg),
+        "progress": progress_term(dist_before, distance, cfg),
+        "arrival": jnp.where(arrived & ~failed, cfg.arrival, 0.0),
+        "collision": jnp.where(collided, cfg.collision, 0.0),
+        "out_of_range": jnp.where(out_of_range & ~collided, cfg.out_of_range, 0.0),
+    }
+    terms = {k: jnp.asarray(v, jnp.float32) for k, v in terms.items()}
+    total = sum(terms.values())
+    return total, terms

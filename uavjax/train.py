@@ -1,0 +1,296 @@
+"""``python -m uavjax.train``: train DDPG or TD3 over parallel envs (SPEC §7, §11).
+
+With no flags: urban scene, TD3, sensors observation, 64 envs, 1500 episodes. The run dir
+receives ``config.yaml`` (everything the run was made of), ``metrics.jsonl`` (one line
+per chunk), ``episodes.csv`` (one line per finished episode, with the ma-reward),
+``checkpoints/`` (orbax), and after training ``eval.json`` (the final evaluation).
+
+``--resume`` continues a killed run from its last checkpoint; the logs are cut back to
+that checkpoint so no line is duplicated and none before it is lost.
+
+Overrides: any config field as ``section.key=value`` after the flags, e.g.
+``python -m uavjax.train train.updates_per_iter=4 agent.batch_size=128
+env.rewards.kind=progress``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import jax
+import numpy as np
+import yaml
+
+from uavjax.config import ConfigError
+
+EPISODE_FIELDS = ("episode", "chunk", "env_steps", "return", "ma_reward", "length",
+                  "outcome")
+EXIT_BAD_INPUT = 2
+EXIT_DIVERGED = 3
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m uavjax.train", description=__doc__.split("\n\n")[0],
+        epilog="Overrides: section.key=value (sections: train, agent, env).")
+    p.add_argument("--num-envs", type=int, help="envs stepped together (default 64)")
+    p.add_argument("--scene", default="urban", help="urban | rural | forest | YAML path")
+    p.add_argument("--algo", default="td3", choices=("td3", "ddpg"))
+    p.add_argument("--obs", default=None, choices=("sensors", "depth"),
+                   help="observation mode (default sensors)")
+    p.add_argument("--avoidance", default="none",
+                   help="avoidance flag source: none | expert")
+    p.add_argument("--config", type=Path, help="YAML with train/agent/env sections")
+    p.add_argument("--seed", type=int, help="PRNG seed (default 0)")
+    p.add_argument("--total-episodes", type=int,
+                   help="finished episodes across envs (default 1500)")
+    p.add_argument("--run-dir", type=Path, help="default runs/<scene>-<algo>-<obs>-s<seed>")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the run in --run-dir from its last checkpoint")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("overrides", nargs="*", metavar="KEY=VALUE")
+    return p
+
+
+def _fail(msg: str, code: int = EXIT_BAD_INPUT) -> int:
+    print(f"error: {msg}", file=sys.stderr)
+    return code
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
+
+
+def _truncate_logs(run_dir: Path, chunk: int) -> None:
+    """Keeps only log lines of chunks ≤ ``chunk`` (those the checkpoint has seen)."""
+    metrics = run_dir / "metrics.jsonl"
+    if metrics.exists():
+        keep = []
+        for line in metrics.read_text().splitlines():
+            try:
+                if json.loads(line)["chunk"] <= chunk:
+                    keep.append(line)
+            except (json.JSONDecodeError, KeyError):
+                break  # a torn last line from a kill mid-write
+        _write_atomic(metrics, "".join(x + "\n" for x in keep))
+    episodes = run_dir / "episodes.csv"
+    if episodes.exists():
+        rows = episodes.read_text().splitlines()
+        keep = rows[:1]
+        for line in rows[1:]:
+            parts = line.split(",")
+            if len(parts) != len(EPISODE_FIELDS):
+                break
+            if int(parts[1]) <= chunk:
+                keep.append(line)
+        _write_atomic(episodes, "".join(x + "\n" for x in keep))
+
+
+def _summary(stats: dict[str, Any], out: dict[str, Any]) -> str:
+    def pct(x):
+        return "  -  " if x is None else f"{x:5.2f}"
+
+    return (f"ep {stats['episodes']:6d} | steps {stats['env_steps']:9d} | "
+            f"{stats['env_steps_per_s']:8.0f} sps | {stats['updates_per_s']:6.0f} upd/s | "
+            f"ma-reward {stats['ma_reward']:8.2f} | success {pct(out['success'])} "
+            f"collision {pct(out['collision'])} out {pct(out['out_of_range'])}")
+
+
+def train(cfg, run_dir: Path, *, resume: bool = False, progress: bool = True) -> int:
+    """Runs (or resumes) training into ``run_dir``; returns a process exit code."""
+    from tqdm import tqdm
+
+    from uavjax.checkpoint import Checkpointer
+    from uavjax.evaluation import OUTCOMES, evaluate_policy
+    from uavjax.training import config_to_yaml_dict, make_trainer
+
+    tc = cfg.train
+    trainer = make_trainer(cfg)
+    ckpt = Checkpointer(run_dir / "checkpoints")
+    ts = trainer.init(jax.random.key(tc.seed))
+    meta = {"chunk": 0, "episodes": 0, "ma_reward": None, "wall_s": 0.0}
+    if resume:
+        if ckpt.latest_step() is None:
+            print(f"note: no checkpoint in {run_dir}; starting from scratch",
+                  file=sys.stderr)
+        else:
+            ts, meta = ckpt.restore(ts)
+            print(f"resumed from chunk {meta['chunk']} ({meta['episodes']} episodes, "
+                  f"{int(ts.env_steps)} env steps)")
+        _truncate_logs(run_dir, meta["chunk"])
+    else:
+        _write_atomic(run_dir / "config.yaml",
+                      yaml.safe_dump(config_to_yaml_dict(cfg), sort_keys=False))
+    print(f"device: {jax.devices()[0].platform} ({jax.devices()[0].device_kind}); "
+          f"run dir: {run_dir}")
+
+    episodes_path = run_dir / "episodes.csv"
+    new_file = not episodes_path.exists() or episodes_path.stat().st_size == 0
+    ep_file = episodes_path.open("a", newline="")
+    ep_writer = csv.writer(ep_file)
+    if new_file:
+        ep_writer.writerow(EPISODE_FIELDS)
+    metrics_file = (run_dir / "metrics.jsonl").open("a")
+
+    chunk, episodes, ma = meta["chunk"], meta["episodes"], meta["ma_reward"]
+    wall0 = time.perf_counter() - meta["wall_s"]
+    bar = tqdm(total=tc.total_episodes, initial=min(episodes, tc.total_episodes),
+               unit="ep", disable=not progress, dynamic_ncols=True, file=sys.stdout)
+    last_saved = chunk
+    code = 0
+    try:
+        while episodes < tc.total_episodes and not (
+                tc.max_env_steps and int(ts.env_steps) >= tc.max_env_steps):
+            t0 = time.perf_counter()
+            steps_before = int(ts.env_steps)
+            new_ts, out = trainer.chunk(ts)
+            out = jax.device_get(out)
+            dt = time.perf_counter() - t0
+            chunk += 1
+            losses = out["losses"]
+            if losses and bool(np.any(losses["nonfinite"])):
+                bar.close()
+                print(f"error: training diverged: non-finite loss in chunk {chunk} "
+                      f"(env step {int(new_ts.env_steps)}); the last good checkpoint "
+                      f"(chunk {last_saved}) is kept in {ckpt.directory}",
+                      file=sys.stderr)
+                return EXIT_DIVERGED
+            ts = new_ts
+            counts = dict.fromkeys(OUTCOMES, 0)
+            chunk_eps = 0
+            env_steps_now = int(ts.env_steps)
+            n = tc.num_envs
+            for it in range(tc.chunk_iters):
+                for i in np.flatnonzero(out["finished"][it]):
+                    ret = float(out["episode_return"][it, i])
+                    ma = ret if ma is None else (1 - tc.ma_alpha) * ma + tc.ma_alpha * ret
+                    if out["arrived"][it, i]:
+                        kind = "success"
+                    elif out["collided"][it, i]:
+                        kind = "collision"
+                    elif out["out_of_range"][it, i]:
+                        kind = "out_of_range"
+                    else:
+                        kind = "timeout"
+                    counts[kind] += 1
+                    episodes += 1
+                    chunk_eps += 1
+                    ep_writer.writerow([episodes, chunk,
+                                        steps_before + (it + 1) * n, f"{ret:.4f}",
+                                        f"{ma:.4f}", int(out["episode_steps"][it, i]),
+                                        kind])
+            updates = int(np.sum(out["learning"])) * tc.updates_per_iter
+            rates = {k: (v / chunk_eps if chunk_eps else None) for k, v in counts.items()}
+            stats = {
+                "chunk": chunk, "episodes": episodes, "env_steps": env_steps_now,
+                "wall_s": time.perf_counter() - wall0,
+                "env_steps_per_s": (env_steps_now - steps_before) / dt,
+                "updates_per_s": updates / dt,
+                "ma_reward": ma if ma is not None else float("nan"),
+                "chunk_episodes": chunk_eps,
+                **{f"rate/{k}": v for k, v in rates.items()},
+                "avoiding": float(np.mean(out["avoiding"])),
+                "nonfinite_actions": int(np.sum(out["nonfinite_action"])),
+                "broadphase_overflows": int(np.sum(out["broadphase_overflow"])),
+                **{k: float(np.mean(v)) for k, v in out["reward_terms"].items()},
+            }
+            if losses:
+                learn = np.asarray(out["learning"])
+                for k, v in losses.items():
+                    if k != "nonfinite" and learn.any():
+                        stats[f"loss/{k}"] = float(np.mean(np.asarray(v)[learn]))
+            clean = {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+                     for k, v in stats.items()}
+            metrics_file.write(json.dumps(clean) + "\n")
+            metrics_file.flush()
+            ep_file.flush()
+            bar.update(min(episodes, tc.total_episodes) - bar.n)
+            bar.write(_summary(stats, rates))
+            if chunk % tc.checkpoint_every == 0:
+                ckpt.save(chunk, ts, {"chunk": chunk, "episodes": episodes,
+                                      "ma_reward": ma, "wall_s": stats["wall_s"]})
+                last_saved = chunk
+        if last_saved != chunk:
+            ckpt.save(chunk, ts, {"chunk": chunk, "episodes": episodes,
+                                  "ma_reward": ma,
+                                  "wall_s": time.perf_counter() - wall0})
+        bar.close()
+        wall = time.perf_counter() - wall0
+        print(f"trained {episodes} episodes, {int(ts.env_steps)} env steps in "
+              f"{wall:.0f} s")
+        metrics, _ = evaluate_policy(trainer.env, trainer.act, ts.agent.actor_params,
+                                     tc.eval_trials, tc.eval_seed)
+        metrics.update({"episodes": episodes, "env_steps": int(ts.env_steps),
+                        "train_wall_s": wall, "algo": cfg.agent.algo,
+                        "scene": cfg.scene, "obs": cfg.env.obs,
+                        "avoidance": cfg.avoidance})
+        _write_atomic(run_dir / "eval.json", json.dumps(metrics, indent=2))
+        ass = metrics["weighted_ass"]
+        print(f"evaluation ({metrics['trials']} trials): SR {metrics['sr']:.2f}, "
+              f"weighted ASS {'-' if ass is None else f'{ass:.1f}'}, mean steps "
+              f"{metrics['mean_steps']:.1f}, collision {metrics['collision_rate']:.2f}, "
+              f"out of range {metrics['out_of_range_rate']:.2f}, time-out "
+              f"{metrics['timeout_rate']:.2f}")
+    finally:
+        bar.close()
+        ep_file.close()
+        metrics_file.close()
+        ckpt.close()
+    return code
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    from uavjax.training import run_config, run_config_from_dict
+
+    try:
+        if args.num_envs is not None and args.num_envs < 1:
+            raise ConfigError(f"--num-envs: must be >= 1, got {args.num_envs}")
+        if args.total_episodes is not None and args.total_episodes < 1:
+            raise ConfigError(f"--total-episodes: must be >= 1, got {args.total_episodes}")
+        if args.avoidance not in ("none", "expert"):
+            raise ConfigError(f"--avoidance: {args.avoidance!r} is not one of none, expert")
+        if args.resume:
+            if args.run_dir is None:
+                raise ConfigError("--resume needs --run-dir")
+            saved = args.run_dir / "config.yaml"
+            if not saved.is_file():
+                raise ConfigError(f"--resume: no config.yaml in {args.run_dir}")
+            data = yaml.safe_load(saved.read_text())
+            if args.total_episodes is not None:
+                data["train"]["total_episodes"] = args.total_episodes
+            cfg = run_config_from_dict(data)
+            run_dir = args.run_dir
+        else:
+            cfg = run_config(scene=args.scene, algo=args.algo, obs=args.obs,
+                             avoidance=args.avoidance, config=args.config,
+                             overrides=args.overrides, num_envs=args.num_envs,
+                             seed=args.seed, total_episodes=args.total_episodes)
+            run_dir = args.run_dir or Path("runs") / (
+                f"{Path(args.scene).stem}-{cfg.agent.algo}-{cfg.env.obs}-"
+                f"s{cfg.train.seed}")
+            if run_dir.exists() and any(run_dir.iterdir()):
+                raise ConfigError(f"--run-dir: {run_dir} already holds a run; pass "
+                                  "--resume to continue it or choose another --run-dir")
+        run_dir.mkdir(parents=True, exist_ok=True)
+    except ConfigError as e:
+        return _fail(str(e))
+    try:
+        return train(cfg, run_dir, resume=args.resume, progress=not args.no_progress)
+    except KeyboardInterrupt:
+        print(f"\ninterrupted; resume with: python -m uavjax.train --resume --run-dir "
+              f"{run_dir}", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,220 @@
+"""The training loop: N envs step together in jitted chunks, a short Python loop outside.
+
+One *iteration* (inside ``lax.scan``): act with exploration noise (uniform random actions
+during warm-up) → step all envs with auto-reset → store the N transitions → run U
+gradient updates (once warm-up is over). A *chunk* is ``chunk_iters`` iterations in one
+jitted call; between chunks Python logs, checkpoints and decides whether to stop.
+
+``RunConfig`` = ``train`` (this module) + ``agent`` (uavjax.agents) + ``env``
+(uavjax.env), each validated once; ``run_config`` builds it from presets, a YAML file and
+dotted overrides such as ``train.updates_per_iter=4`` or ``agent.batch_size=128``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from uavjax import config as config_lib
+from uavjax.agents import AgentConfig, AgentState, make_agent
+from uavjax.config import ConfigError, bounded
+from uavjax.env import Env, EnvConfig, State, build_env
+from uavjax.replay import ReplayState, Transition, replay_add, replay_init
+from uavjax.wrappers import batch_env
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """The training loop's settings (``configs/train.yaml``)."""
+
+    num_envs: int = bounded(64, 1, doc="envs stepped together")
+    total_episodes: int = bounded(1500, 1, doc="stop after this many finished episodes")
+    seed: int = bounded(0, 0)
+    updates_per_iter: int = bounded(8, 0, doc="gradient updates per iteration (U)")
+    warmup_steps: int = bounded(5000, 0, doc="random-action transitions before updates")
+    buffer_capacity: int = bounded(200_000, 1, doc="replay buffer rows")
+    chunk_iters: int = bounded(50, 1, doc="iterations per jitted chunk")
+    checkpoint_every: int = bounded(10, 1, doc="checkpoint every this many chunks")
+    ma_alpha: float = bounded(0.05, 0.0, 1.0, lo_open=True,
+                              doc="ma-reward ← (1−α)·ma + α·episode return")
+    eval_trials: int = bounded(100, 1, doc="evaluation trials at the end")
+    eval_seed: int = bounded(12345, 0, doc="fixed seed of the evaluation targets")
+    max_env_steps: int = bounded(0, 0, doc="also stop after this many env steps (0: off)")
+
+
+@dataclasses.dataclass(frozen=True)
+class RunConfig:
+    """Everything one training run is made of; saved as ``config.yaml`` in the run dir."""
+
+    train: TrainConfig = dataclasses.field(default_factory=TrainConfig)
+    agent: AgentConfig = dataclasses.field(default_factory=AgentConfig)
+    env: EnvConfig = dataclasses.field(default_factory=EnvConfig)
+    scene: str = "urban"
+    avoidance: str = "none"
+
+
+def run_config(*, scene: str = "urban", algo: str = "td3", obs: str | None = None,
+               avoidance: str = "none", config: str | Path | None = None,
+               overrides: Sequence[str] = (), **train_fields: Any) -> RunConfig:
+    """Builds a validated :class:`RunConfig` from presets, a YAML and dotted overrides.
+
+    Layers, later winning: ``configs/train.yaml``, ``configs/<algo>.yaml``,
+    ``configs/env.yaml`` + the scene preset, the ``config`` file (sections ``train``,
+    ``agent``, ``env``), ``train_fields`` (e.g. ``num_envs=64``), then ``overrides``
+    (``section.key=value``; ``td3.`` / ``ddpg.`` are accepted for ``agent.``).
+    """
+    data: dict[str, Any] = {
+        "train": config_lib.load_yaml(config_lib.CONFIG_DIR / "train.yaml"),
+        "agent": config_lib.load_yaml(config_lib.CONFIG_DIR / f"{algo}.yaml")
+        if algo in ("td3", "ddpg") else {"algo": algo},
+        "env": {},
+    }
+    if config is not None:
+        user = config_lib.load_yaml(config)
+        unknown = sorted(set(user) - {"train", "agent", "env"})
+        if unknown:
+            raise ConfigError(f"{unknown[0]}: unknown section in {config} "
+                              "(known: agent, env, train)")
+        data = config_lib.merge(data, user)
+    data["train"] = config_lib.merge(data["train"], {k: v for k, v in train_fields.items()
+                                                     if v is not None})
+    fixed = []
+    for text in overrides:
+        keys, _ = config_lib.parse_override(text)
+        head = keys[0]
+        if head in ("td3", "ddpg"):
+            text = "agent." + text.split(".", 1)[1]
+        elif head not in ("train", "agent", "env"):
+            raise ConfigError(f"override {text!r}: the key must start with train., "
+                              "agent. or env. (e.g. agent.batch_size=128)")
+        fixed.append(text)
+    data = config_lib.apply_overrides(data, fixed)
+    if obs is not None:
+        data["env"] = config_lib.merge(data["env"], {"obs": obs})
+    if avoidance not in ("none", "expert") and not avoidance.startswith("classifier"):
+        raise ConfigError(f"avoidance: {avoidance!r} is not none, expert or "
+                          "classifier:PATH")
+    source = "classifier" if avoidance.startswith("classifier") else avoidance
+    data["env"] = config_lib.merge(data["env"], {"avoidance": {"source": source}})
+    from uavjax.env import env_config  # noqa: PLC0415 (env imports are heavy)
+
+    env_cfg = env_config(scene, data["env"])
+    train_cfg = config_lib.from_dict(TrainConfig, data["train"], prefix="train.")
+    agent_cfg = config_lib.from_dict(AgentConfig, data["agent"], prefix="agent.")
+    return RunConfig(train=train_cfg, agent=agent_cfg, env=env_cfg, scene=scene,
+                     avoidance=avoidance)
+
+
+@struct.dataclass
+class TrainState:
+    """The loop's carry: all a checkpoint needs to continue bit-for-bit."""
+
+    agent: AgentState
+    replay: ReplayState
+    env: State
+    key: jax.Array
+    env_steps: jax.Array  # [] int32, transitions collected
+    iteration: jax.Array  # [] int32
+
+
+class Trainer(NamedTuple):
+    """Pure pieces of a training run; ``chunk`` is jitted."""
+
+    config: RunConfig
+    env: Env
+    init: Any  # (key) -> TrainState
+    chunk: Any  # (TrainState) -> (TrainState, stats: dict of [chunk_iters, ...])
+    act: Any  # (actor_params, obs) -> action, deterministic
+    obs_size: int
+
+
+def make_trainer(cfg: RunConfig, *, env: Env | None = None) -> Trainer:
+    """Builds the env, agent, buffer and the jitted chunk for ``cfg``."""
+    tc = cfg.train
+    env = env if env is not None else build_env(cfg.env)
+    benv = batch_env(env, tc.num_envs)
+    agent = make_agent(cfg.agent, env.obs_size, env.action_size)
+    n, a_dim = tc.num_envs, env.action_size
+
+    def init(key: jax.Array) -> TrainState:
+        k_agent, k_env, k_loop = jax.random.split(key, 3)
+        env_state = benv.reset(k_env)
+        example = Transition(obs=jnp.zeros(env.obs_size), action=jnp.zeros(a_dim),
+                             reward=jnp.zeros(()), next_obs=jnp.zeros(env.obs_size),
+                             done=jnp.zeros(()))
+        return TrainState(agent=agent.init(k_agent),
+                          replay=replay_init(tc.buffer_capacity, example),
+                          env=env_state, key=k_loop, env_steps=jnp.zeros((), jnp.int32),
+                          iteration=jnp.zeros((), jnp.int32))
+
+    def iteration(ts: TrainState, _):
+        key, k_act, k_rand, k_upd = jax.random.split(ts.key, 4)
+        obs = ts.env.obs
+        explore = jax.vmap(agent.explore, (None, 0, 0))(
+            ts.agent.actor_params, obs, jax.random.split(k_act, n))
+        random = jax.random.uniform(k_rand, (n, a_dim), minval=-1.0, maxval=1.0)
+        warm = ts.env_steps < tc.warmup_steps
+        action = jnp.where(warm, random, explore)
+        nxt = benv.step(ts.env, action)
+        trans = Transition(obs=obs, action=action, reward=nxt.reward,
+                           next_obs=nxt.info["final_obs"],
+                           done=nxt.done.astype(jnp.float32))
+        replay = replay_add(ts.replay, trans)
+        env_steps = ts.env_steps + n
+        learn = (env_steps >= tc.warmup_steps) & (tc.updates_per_iter > 0)
+
+        def do_update(agent_state):
+            return agent.update_many(agent_state, replay, k_upd, tc.updates_per_iter)
+
+        def skip(agent_state):
+            _, m = jax.eval_shape(do_update, agent_state)
+            return agent_state, jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), m)
+
+        if tc.updates_per_iter > 0:
+            agent_state, losses = jax.lax.cond(learn, do_update, skip, ts.agent)
+        else:
+            agent_state, losses = ts.agent, {}
+        finished = nxt.done | nxt.truncated
+        m = nxt.metrics
+        out = {
+            "finished": finished,  # [N]
+            "episode_return": nxt.info["episode_return"],  # [N], valid where finished
+            "episode_steps": nxt.info["steps"],
+            "arrived": m["arrived"] > 0,
+            "collided": m["collided"] > 0,
+            "out_of_range": m["out_of_range"] > 0,
+            "timeout": nxt.truncated,
+            "learning": learn,
+            "losses": losses,
+            "reward_terms": {k: jnp.mean(v) for k, v in m.items()
+                             if k.startswith("reward/")},
+            "avoiding": jnp.mean(m["avoiding"]),
+            "nonfinite_action": jnp.sum(m["nonfinite_action"]),
+            "broadphase_overflow": jnp.sum(m["broadphase_overflow"]),
+        }
+        ts = ts.replace(agent=agent_state, replay=replay, env=nxt, key=key,
+                        env_steps=env_steps, iteration=ts.iteration + 1)
+        return ts, out
+
+    @jax.jit
+    def chunk(ts: TrainState):
+        return jax.lax.scan(iteration, ts, None, length=tc.chunk_iters)
+
+    return Trainer(config=cfg, env=env, init=init, chunk=chunk, act=agent.act,
+                   obs_size=env.obs_size)
+
+
+def config_to_yaml_dict(cfg: RunConfig) -> dict[str, Any]:
+    """Plain-data form of a RunConfig (for ``config.yaml`` in the run dir)."""
+    return config_lib.to_dict(cfg)
+
+
+def run_config_from_dict(data: Mapping[str, Any]) -> RunConfig:
+    """Inverse of :func:`config_to_yaml_dict` (validated)."""
+    return config_lib.from_dict(RunConfig, data)
