@@ -7,6 +7,7 @@ documents (``jax.random.normal(key, [batch, action_dim])``).
 """
 
 import functools
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -39,8 +40,9 @@ def np_critics(p, obs, act):
     """``[num_critics, B]`` from ensemble params with leading ``[num_critics]`` axis."""
     x = np.concatenate([obs, act], -1)
     num = p["out"]["bias"].shape[0]
-    return np.stack([np_mlp(jax.tree.map(lambda v, i=i: v[i], p), x)[:, 0]
-                     for i in range(num)])
+    return np.stack(
+        [np_mlp(jax.tree.map(lambda v, i=i: v[i], p), x)[:, 0] for i in range(num)]
+    )
 
 
 def fd_grad(f, p, h=1e-6):
@@ -73,9 +75,13 @@ class NpAdam:
         self.m = jax.tree.map(lambda m, g: b1 * m + (1 - b1) * g, self.m, grads)
         self.v = jax.tree.map(lambda v, g: b2 * v + (1 - b2) * g * g, self.v, grads)
         return jax.tree.map(
-            lambda p, m, v: p - self.lr * (m / (1 - b1**t))
-            / (np.sqrt(v / (1 - b2**t)) + self.eps),
-            params, self.m, self.v)
+            lambda p, m, v: (
+                p - self.lr * (m / (1 - b1**t)) / (np.sqrt(v / (1 - b2**t)) + self.eps)
+            ),
+            params,
+            self.m,
+            self.v,
+        )
 
 
 class NpAgent:
@@ -98,8 +104,9 @@ class NpAgent:
         self.step += 1
         na = np_actor(self.actor_t, nobs)
         if cfg.target_noise > 0:
-            eps = np.clip(cfg.target_noise * noise, -cfg.target_noise_clip,
-                          cfg.target_noise_clip)
+            eps = np.clip(
+                cfg.target_noise * noise, -cfg.target_noise_clip, cfg.target_noise_clip
+            )
             na = np.clip(na + eps, -1.0, 1.0)
         y = rew + cfg.gamma * (1 - done) * np_critics(self.critic_t, nobs, na).min(0)
 
@@ -108,8 +115,9 @@ class NpAgent:
 
         q = np_critics(self.critic, obs, act)
         closs = critic_loss(self.critic)
-        self.critic = self.critic_opt.step(self.critic,
-                                           fd_grad(critic_loss, self.critic))
+        self.critic = self.critic_opt.step(
+            self.critic, fd_grad(critic_loss, self.critic)
+        )
 
         def actor_loss(p):
             return float(-np.mean(np_critics(self.critic, obs, np_actor(p, obs))[0]))
@@ -121,16 +129,27 @@ class NpAgent:
             soft = lambda new, old: cfg.tau * new + (1 - cfg.tau) * old  # noqa: E731
             self.actor_t = jax.tree.map(soft, self.actor, self.actor_t)
             self.critic_t = jax.tree.map(soft, self.critic, self.critic_t)
-        return {"critic_loss": closs, "actor_loss": aloss, "q_mean": q.mean(),
-                "target_q": y.mean()}
+        return {
+            "critic_loss": closs,
+            "actor_loss": aloss,
+            "q_mean": q.mean(),
+            "target_q": y.mean(),
+        }
 
 
 # ---------------------------------------------------------------- helpers
 
 
 def _cfg(algo, **kw):
-    base = {"actor_hidden": HIDDEN, "critic_hidden": HIDDEN, "batch_size": B,
-            "actor_lr": 0.05, "critic_lr": 0.03, "tau": 0.3, "gamma": 0.9}
+    base = {
+        "actor_hidden": HIDDEN,
+        "critic_hidden": HIDDEN,
+        "batch_size": B,
+        "actor_lr": 0.05,
+        "critic_lr": 0.03,
+        "tau": 0.3,
+        "gamma": 0.9,
+    }
     if algo == "td3":
         base.update(target_noise=0.6, target_noise_clip=0.5)  # the clip is exercised
     base.update(kw)
@@ -145,19 +164,45 @@ def _randomise(state, seed):
 
     def rand(tree):
         return jax.tree.map(
-            lambda x: jnp.asarray(0.8 * rng.standard_normal(x.shape), jnp.float32), tree)
+            lambda x: jnp.asarray(0.8 * rng.standard_normal(x.shape), jnp.float32), tree
+        )
 
-    return state.replace(actor_params=rand(state.actor_params),
-                         critic_params=rand(state.critic_params),
-                         actor_target=rand(state.actor_target),
-                         critic_target=rand(state.critic_target))
+    return state.replace(
+        actor_params=rand(state.actor_params),
+        critic_params=rand(state.critic_params),
+        actor_target=rand(state.actor_target),
+        critic_target=rand(state.critic_target),
+    )
+
+
+class Compiled(NamedTuple):
+    agent: Any
+    init: Any
+    update: Any
+    update_many: Any  # (state, replay_state, key, num_updates static)
+    traces: dict  # how often each jitted function was traced
 
 
 @functools.cache
 def _compiled(cfg):
-    """(agent, jitted init, jitted update) for ``cfg``, shared by the tests."""
+    """The agent for ``cfg`` with jitted, trace-counting functions, shared by tests."""
     agent = make_agent(cfg, OBS, ACT)
-    return agent, jax.jit(agent.init), jax.jit(agent.update)
+    traces = {"update": 0, "update_many": 0}
+
+    def counted(name, fn):
+        def wrapper(*args):
+            traces[name] += 1
+            return fn(*args)
+
+        return wrapper
+
+    return Compiled(
+        agent,
+        jax.jit(agent.init),
+        jax.jit(counted("update", agent.update)),
+        jax.jit(counted("update_many", agent.update_many), static_argnums=3),
+        traces,
+    )
 
 
 def _batch(seed, n=B):
@@ -194,7 +239,7 @@ def test_updates_match_numpy_reference(algo):
     only, so both the first (sign-like) and a later (magnitude-sensitive) Adam step of
     each network are checked; DDPG moves everything at every update."""
     cfg = _cfg(algo)
-    _, init, update = _compiled(cfg)
+    _, init, update, *_ = _compiled(cfg)
     state = _randomise(init(jax.random.key(0)), 1)
     ref = NpAgent(cfg, state)
     for i in range(4):
@@ -206,11 +251,13 @@ def test_updates_match_numpy_reference(algo):
         want = ref.update(batch, noise)
         _compare(state, ref)
         for name, value in want.items():
-            np.testing.assert_allclose(float(metrics[name]), value, rtol=1e-5,
-                                       atol=1e-5, err_msg=name)
+            np.testing.assert_allclose(
+                float(metrics[name]), value, rtol=1e-5, atol=1e-5, err_msg=name
+            )
         assert not bool(metrics["nonfinite"])
         moved = not np.array_equal(
-            old_actor, np.asarray(state.actor_params["params"]["mlp"]["out"]["kernel"]))
+            old_actor, np.asarray(state.actor_params["params"]["mlp"]["out"]["kernel"])
+        )
         delayed = (i + 1) % cfg.policy_delay == 0
         assert moved == delayed
         assert float(metrics["actor_updated"]) == float(delayed)
@@ -221,7 +268,7 @@ def test_target_noise_is_used_and_clipped():
     NumPy reference with that key's noise still matches; DDPG ignores the key."""
     for algo, differs in (("td3", True), ("ddpg", False)):
         cfg = _cfg(algo)
-        _, init, update = _compiled(cfg)
+        _, init, update, *_ = _compiled(cfg)
         state = _randomise(init(jax.random.key(0)), 1)
         batch = _batch(2)
         _, m1 = update(state, batch, jax.random.key(3))
@@ -234,25 +281,32 @@ def test_target_noise_is_used_and_clipped():
 def test_policy_delay_three():
     """Actor, its Adam state and both targets move only at updates 3 and 6; the critic
     moves at every update."""
-    _, init, update = _compiled(_cfg("td3", policy_delay=3))
-    state = init(jax.random.key(0))
+    update = _compiled(_cfg("td3", policy_delay=3)).update
+    state = _compiled(_cfg("td3")).init(jax.random.key(0))  # same structure
 
     def delayed_part(s):
-        return [np.asarray(x) for x in jax.tree.leaves(
-            (s.actor_params, s.actor_target, s.critic_target, s.actor_opt))]
+        return [
+            np.asarray(x)
+            for x in jax.tree.leaves(
+                (s.actor_params, s.actor_target, s.critic_target, s.actor_opt)
+            )
+        ]
 
     moved = []
     for i in range(6):
         before = delayed_part(state)
         critic_before = jax.tree.leaves(state.critic_params)
         state, _ = update(state, _batch(i), jax.random.key(50 + i))
-        same = [np.array_equal(a, b) for a, b in zip(before, delayed_part(state),
-                                                     strict=True)]
+        same = [
+            np.array_equal(a, b)
+            for a, b in zip(before, delayed_part(state), strict=True)
+        ]
         moved.append(not all(same))
         if moved[-1]:  # actor, actor target and critic target all moved
             assert not any(same[0:1] + same[6:7] + same[12:13])
-        assert not np.array_equal(critic_before[0], jax.tree.leaves(
-            state.critic_params)[0])
+        assert not np.array_equal(
+            critic_before[0], jax.tree.leaves(state.critic_params)[0]
+        )
     assert moved == [False, False, True, False, False, True]
 
 
@@ -261,19 +315,27 @@ def test_policy_delay_three():
 
 def test_init_act_explore():
     cfg = _cfg("td3")
-    agent, init, _ = _compiled(cfg)
+    agent, init, *_ = _compiled(cfg)
     state = init(jax.random.key(0))
     assert isinstance(state, AgentState)
     assert state.step.dtype == jnp.int32 and int(state.step) == 0
     _assert_tree_close(state.actor_target, jax.tree.map(np.asarray, state.actor_params))
-    _assert_tree_close(state.critic_target,
-                       jax.tree.map(np.asarray, state.critic_params))
-    obs = 10.0 * jax.random.normal(jax.random.key(1), (4096, OBS))
-    params = jax.tree.map(lambda x: 20.0 * x, state.actor_params)  # saturate tanh
+    _assert_tree_close(
+        state.critic_target, jax.tree.map(np.asarray, state.critic_params)
+    )
+    obs = jnp.asarray(
+        10.0 * np.random.default_rng(1).standard_normal((4096, OBS)), jnp.float32
+    )
+    params = jax.tree.map(
+        lambda x: 20.0 * np.asarray(x), state.actor_params
+    )  # saturate
     a = jax.jit(agent.act)(params, obs)
     assert a.shape == (4096, ACT) and bool(jnp.all(jnp.abs(a) <= 1.0))
-    np.testing.assert_allclose(np.asarray(a), np_actor(
-        jax.tree.map(np.asarray, params["params"]["mlp"]), np.asarray(obs)), atol=1e-5)
+    np.testing.assert_allclose(
+        np.asarray(a),
+        np_actor(jax.tree.map(np.asarray, params["params"]["mlp"]), np.asarray(obs)),
+        atol=1e-5,
+    )
     assert jax.eval_shape(agent.act, state.actor_params, obs[0]).shape == (ACT,)
     explore = jax.jit(agent.explore)
     e = explore(params, obs, jax.random.key(2))
@@ -288,63 +350,62 @@ def test_init_act_explore():
     assert sat.any() and np.abs(np.asarray(e)[sat]).max() <= 1.0
     # Deterministic in the key.
     np.testing.assert_array_equal(
-        np.asarray(e), np.asarray(explore(params, obs, jax.random.key(2))))
+        np.asarray(e), np.asarray(explore(params, obs, jax.random.key(2)))
+    )
+
+
+def _replay(seed, n):
+    rs = replay_init(64, jax.tree.map(lambda x: x[0], _batch(seed)))
+    return jax.jit(replay_add)(rs, _batch(seed, n))
 
 
 def test_no_recompilation():
-    agent = make_agent(_cfg("td3"), OBS, ACT)
-    traces = {"update": 0, "many": 0}
-
-    def update(state, batch, key):
-        traces["update"] += 1
-        return agent.update(state, batch, key)
-
-    def many(state, rs, key):
-        traces["many"] += 1
-        return agent.update_many(state, rs, key, 3)
-
-    update, many = jax.jit(update), jax.jit(many)
-    state = jax.jit(agent.init)(jax.random.key(0))
-    rs = jax.jit(replay_add)(replay_init(64, jax.tree.map(lambda x: x[0], _batch(0))),
-                    _batch(1, 32))
+    """Second and later calls (new values, same shapes) reuse the compiled function."""
+    c = _compiled(_cfg("td3"))
+    state, rs = c.init(jax.random.key(0)), _replay(1, 32)
     for i in range(3):
-        state, _ = update(state, _batch(i), jax.random.key(i))
-        state, _ = many(state, rs, jax.random.key(i))
-    assert traces == {"update": 1, "many": 1}
+        state, _ = c.update(state, _batch(i), jax.random.key(i))
+        state, _ = c.update_many(state, rs, jax.random.key(i), 3)
+    assert c.traces == {"update": 1, "update_many": 1}
     assert int(state.step) == 12
 
 
 def test_update_many_equals_loop_of_updates():
     """update_many = scan of (split key → sample → update), metrics averaged."""
-    cfg = _cfg("td3")
-    agent, init, update = _compiled(cfg)
-    state0 = init(jax.random.key(0))
-    rs = jax.jit(replay_add)(replay_init(50, jax.tree.map(lambda x: x[0], _batch(0))),
-                    _batch(1, 40))
+    c = _compiled(_cfg("td3"))
+    state0, rs = c.init(jax.random.key(0)), _replay(1, 40)
     key = jax.random.key(7)
-    state, metrics = jax.jit(agent.update_many, static_argnums=3)(state0, rs, key, 4)
+    state, metrics = c.update_many(state0, rs, key, 3)
     loop_state, loop_metrics = state0, []
-    for k in jax.random.split(key, 4):
+    for k in jax.random.split(key, 3):
         k_sample, k_update = jax.random.split(k)
-        loop_state, m = update(loop_state, replay_sample(rs, k_sample, B), k_update)
+        loop_state, m = c.update(loop_state, replay_sample(rs, k_sample, B), k_update)
         loop_metrics.append(m)
     _assert_tree_close(state, jax.tree.map(np.asarray, loop_state), atol=1e-6)
     for name in ("critic_loss", "actor_loss", "q_mean", "actor_updated"):
-        np.testing.assert_allclose(float(metrics[name]),
-                                   np.mean([float(m[name]) for m in loop_metrics]),
-                                   rtol=1e-5, atol=1e-6)
-    assert float(metrics["actor_updated"]) == 0.5
+        np.testing.assert_allclose(
+            float(metrics[name]),
+            np.mean([float(m[name]) for m in loop_metrics]),
+            rtol=1e-5,
+            atol=1e-6,
+        )
+    assert np.isclose(float(metrics["actor_updated"]), 1 / 3)  # update 2 of 1, 2, 3
     assert metrics["nonfinite"].dtype == jnp.bool_ and not bool(metrics["nonfinite"])
+    assert c.traces["update_many"] <= 1
 
 
 def test_nonfinite_flag():
-    _, init, update = _compiled(_cfg("ddpg"))
+    _, init, update, *_ = _compiled(_cfg("ddpg"))
     state = init(jax.random.key(0))
     batch = _batch(1)
-    bad = batch._replace(reward=batch.reward.at[3].set(jnp.nan))
+    reward = np.array(batch.reward)
+    reward[3] = np.nan
+    bad = batch._replace(reward=jnp.asarray(reward))
     assert not bool(update(state, batch, jax.random.key(2))[1]["nonfinite"])
     assert bool(update(state, bad, jax.random.key(2))[1]["nonfinite"])
-    inf = batch._replace(obs=batch.obs.at[0, 0].set(jnp.inf))
+    obs = np.array(batch.obs)
+    obs[0, 0] = np.inf
+    inf = batch._replace(obs=jnp.asarray(obs))
     assert bool(update(state, inf, jax.random.key(2))[1]["nonfinite"])
 
 
@@ -354,13 +415,19 @@ def test_grad_clipping():
     import optax
 
     batch = _batch(1)
-    batch = batch._replace(reward=100.0 * batch.reward)  # gradient norm well above 1e-3
+    # Large rewards: the critic gradient norm is far above the 1e-3 clip.
+    batch = batch._replace(reward=jnp.asarray(100.0 * np.asarray(batch.reward)))
     norms = {}
     for clip in (None, 1e-3):
-        _, init, update = _compiled(_cfg("ddpg", max_grad_norm=clip))
+        _, init, update, *_ = _compiled(_cfg("ddpg", max_grad_norm=clip))
         s, m = update(init(jax.random.key(0)), batch, jax.random.key(2))
         mu = optax.tree_utils.tree_get(s.critic_opt, "mu")
-        norms[clip] = float(optax.global_norm(mu)) / 0.1
+        norms[clip] = (
+            np.sqrt(
+                sum(np.sum(np.asarray(x, np.float64) ** 2) for x in jax.tree.leaves(mu))
+            )
+            / 0.1
+        )
         grad_norm = float(m["critic_grad_norm"])
     assert grad_norm > 1.0
     np.testing.assert_allclose(norms[None], grad_norm, rtol=1e-5)
@@ -373,31 +440,49 @@ def test_grad_clipping():
 def test_presets_hold_the_papers_values():
     td3, ddpg = agent_config("td3", {}), agent_config("ddpg")
     for cfg in (td3, ddpg):
-        assert (cfg.actor_lr, cfg.critic_lr, cfg.gamma, cfg.tau, cfg.batch_size,
-                cfg.explore_noise) == (1e-3, 1e-4, 0.98, 0.02, 256, 0.25)
+        assert (
+            cfg.actor_lr,
+            cfg.critic_lr,
+            cfg.gamma,
+            cfg.tau,
+            cfg.batch_size,
+            cfg.explore_noise,
+        ) == (1e-3, 1e-4, 0.98, 0.02, 256, 0.25)
         assert cfg.actor_hidden == (256,) * 4
         assert cfg.critic_hidden == (256, 256, 256, 128)
         assert cfg.max_grad_norm is None
-    assert (td3.algo, td3.num_critics, td3.policy_delay, td3.target_noise,
-            td3.target_noise_clip) == ("td3", 2, 2, 0.2, 0.5)
+    assert (
+        td3.algo,
+        td3.num_critics,
+        td3.policy_delay,
+        td3.target_noise,
+        td3.target_noise_clip,
+    ) == ("td3", 2, 2, 0.2, 0.5)
     assert (ddpg.algo, ddpg.num_critics, ddpg.policy_delay, ddpg.target_noise) == (
-        "ddpg", 1, 1, 0.0)
+        "ddpg",
+        1,
+        1,
+        0.0,
+    )
     assert td3 == AgentConfig()  # class defaults are the TD3 preset
     assert agent_config("td3", {"batch_size": 64}).batch_size == 64
 
 
-@pytest.mark.parametrize("algo,overrides,key", [
-    ("td3", {"batch_sz": 64}, "batch_sz"),
-    ("td3", {"actor_lr": -1e-3}, "actor_lr"),
-    ("td3", {"critic_lr": 0}, "critic_lr"),
-    ("td3", {"gamma": 1.5}, "gamma"),
-    ("td3", {"algo": "ppo"}, "algo"),
-    ("ppo", {}, "algo"),
-    ("td3", {"actor_hidden": [256, 0]}, "actor_hidden"),
-    ("td3", {"policy_delay": 1.5}, "policy_delay"),
-    ("ddpg", {"num_critics": 2}, "num_critics"),
-    ("ddpg", {"target_noise": 0.2}, "target_noise"),
-])
+@pytest.mark.parametrize(
+    "algo,overrides,key",
+    [
+        ("td3", {"batch_sz": 64}, "batch_sz"),
+        ("td3", {"actor_lr": -1e-3}, "actor_lr"),
+        ("td3", {"critic_lr": 0}, "critic_lr"),
+        ("td3", {"gamma": 1.5}, "gamma"),
+        ("td3", {"algo": "ppo"}, "algo"),
+        ("ppo", {}, "algo"),
+        ("td3", {"actor_hidden": [256, 0]}, "actor_hidden"),
+        ("td3", {"policy_delay": 1.5}, "policy_delay"),
+        ("ddpg", {"num_critics": 2}, "num_critics"),
+        ("ddpg", {"target_noise": 0.2}, "target_noise"),
+    ],
+)
 def test_bad_config_names_the_key(algo, overrides, key):
     with pytest.raises(ConfigError, match=rf"^{key}\b"):
         agent_config(algo, overrides)
@@ -407,7 +492,130 @@ def test_every_field_is_in_both_presets():
     import dataclasses
 
     from uavjax.config import CONFIG_DIR, load_yaml
+
     fields = {f.name for f in dataclasses.fields(AgentConfig)}
     for algo in ("td3", "ddpg"):
         assert set(load_yaml(CONFIG_DIR / f"{algo}.yaml")) == fields
     assert from_dict(AgentConfig, {}) == AgentConfig()
+
+
+# ---------------------------------------------------------------- learning (slow)
+
+
+class Point(NamedTuple):
+    """A 2-D point that must reach a target: obs (pos, target - pos), reward -distance."""
+
+    pos: jax.Array  # [2]
+    target: jax.Array  # [2]
+    t: jax.Array  # [] int32
+
+
+POINT_T = 20  # steps per episode (time-out, not terminal: done stays 0)
+
+
+def _point_reset(key):
+    k_pos, k_target = jax.random.split(key)
+    return Point(
+        jax.random.uniform(k_pos, (2,), minval=-1, maxval=1),
+        jax.random.uniform(k_target, (2,), minval=-1, maxval=1),
+        jnp.int32(0),
+    )
+
+
+def _point_obs(s):
+    return jnp.concatenate([s.pos, s.target - s.pos])
+
+
+def _point_step(s, action):
+    pos = jnp.clip(s.pos + 0.2 * action, -2.0, 2.0)
+    return Point(pos, s.target, s.t + 1), -jnp.linalg.norm(s.target - pos)
+
+
+def _point_return(policy, key, num_envs=512):
+    """Mean per-step reward of ``policy(obs [N, 4], key) -> action [N, 2]``."""
+    env = jax.vmap(_point_reset)(jax.random.split(key, num_envs))
+
+    def body(env, key):
+        env, reward = jax.vmap(_point_step)(env, policy(jax.vmap(_point_obs)(env), key))
+        return env, reward
+
+    return jax.lax.scan(body, env, jax.random.split(key, POINT_T))[1].mean()
+
+
+def _point_train(agent, key, iters, num_envs=16, num_updates=1):
+    """collect (explore) → add → update_many, ``iters`` times in one lax.scan."""
+    k_init, k_env, k_loop = jax.random.split(key, 3)
+    z = jnp.zeros
+    replay = replay_init(iters * num_envs, Transition(z(4), z(2), z(()), z(4), z(())))
+    env = jax.vmap(_point_reset)(jax.random.split(k_env, num_envs))
+
+    def body(carry, key):
+        state, env, replay = carry
+        k_act, k_reset, k_update = jax.random.split(key, 3)
+        obs = jax.vmap(_point_obs)(env)
+        action = agent.explore(state.actor_params, obs, k_act)
+        next_env, reward = jax.vmap(_point_step)(env, action)
+        replay = replay_add(
+            replay,
+            Transition(
+                obs, action, reward, jax.vmap(_point_obs)(next_env), jnp.zeros(num_envs)
+            ),
+        )
+        fresh = jax.vmap(_point_reset)(jax.random.split(k_reset, num_envs))
+        timed_out = next_env.t >= POINT_T
+        env = jax.tree.map(
+            lambda f, x: jnp.where(timed_out.reshape(-1, *[1] * (x.ndim - 1)), f, x),
+            fresh,
+            next_env,
+        )
+        state, metrics = agent.update_many(state, replay, k_update, num_updates)
+        return (state, env, replay), metrics
+
+    carry = (agent.init(k_init), env, replay)
+    (state, _, _), metrics = jax.lax.scan(body, carry, jax.random.split(k_loop, iters))
+    return state, metrics
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("algo", ["ddpg", "td3"])
+def test_learns_point_to_target(algo):
+    """2000 iterations × 16 envs: a random policy scores ≈ -1.1 per step, standing
+    still ≈ -1.0, the greedy oracle ≈ -0.12; the learned policy must beat -0.25."""
+    cfg = agent_config(
+        algo,
+        {
+            "actor_hidden": [64, 64],
+            "critic_hidden": [64, 64],
+            "batch_size": 128,
+            "gamma": 0.9,
+            "critic_lr": 1e-3,
+            "tau": 0.05,
+        },
+    )
+    agent = make_agent(cfg, 4, 2)
+    state, metrics = jax.jit(lambda k: _point_train(agent, k, 2000))(jax.random.key(0))
+    assert not bool(jnp.any(metrics["nonfinite"]))
+    key = jax.random.key(123)
+    learned = float(
+        jax.jit(lambda p: _point_return(lambda obs, k: agent.act(p, obs), key))(
+            state.actor_params
+        )
+    )
+    random = float(
+        jax.jit(
+            lambda: _point_return(
+                lambda obs, k: jax.random.uniform(
+                    k, (obs.shape[0], 2), minval=-1, maxval=1
+                ),
+                key,
+            )
+        )()
+    )
+    oracle = float(
+        jax.jit(
+            lambda: _point_return(lambda obs, k: jnp.clip(obs[:, 2:] / 0.2, -1, 1), key)
+        )()
+    )
+    assert random < -0.8
+    assert learned > -0.25, (learned, random, oracle)
+    assert learned < oracle + 0.05  # sanity of the evaluation itself

@@ -16,8 +16,12 @@ from uavjax.replay import (
 
 def _example(obs_dim=3, act_dim=2):
     return Transition(
-        obs=jnp.zeros(obs_dim), action=jnp.zeros(act_dim), reward=jnp.zeros(()),
-        next_obs=jnp.zeros(obs_dim), done=jnp.zeros((), jnp.bool_))
+        obs=jnp.zeros(obs_dim),
+        action=jnp.zeros(act_dim),
+        reward=jnp.zeros(()),
+        next_obs=jnp.zeros(obs_dim),
+        done=jnp.zeros((), jnp.bool_),
+    )
 
 
 def _batch(start, n, obs_dim=3, act_dim=2):
@@ -38,15 +42,17 @@ class NumpyRing:
     def __init__(self, capacity, example):
         self.cap = capacity
         self.data = jax.tree.map(
-            lambda x: np.zeros((capacity, *x.shape), x.dtype), example)
+            lambda x: np.zeros((capacity, *x.shape), x.dtype), example
+        )
         self.insert = 0
         self.size = 0
 
     def add(self, batch):
         n = jax.tree.leaves(batch)[0].shape[0]
         for k in range(n):
-            for buf, x in zip(jax.tree.leaves(self.data), jax.tree.leaves(batch),
-                              strict=True):
+            for buf, x in zip(
+                jax.tree.leaves(self.data), jax.tree.leaves(batch), strict=True
+            ):
                 buf[self.insert] = np.asarray(x[k])
             self.insert = (self.insert + 1) % self.cap
             self.size = min(self.size + 1, self.cap)
@@ -77,8 +83,9 @@ def test_wraparound_matches_numpy_ring(capacity, n):
         start += n
         assert int(state.insert) == ref.insert
         assert int(state.size) == ref.size
-        for got, want in zip(jax.tree.leaves(state.data), jax.tree.leaves(ref.data),
-                             strict=True):
+        for got, want in zip(
+            jax.tree.leaves(state.data), jax.tree.leaves(ref.data), strict=True
+        ):
             np.testing.assert_array_equal(np.asarray(got), want)
     assert int(state.size) == capacity  # saturated
 
@@ -143,6 +150,7 @@ def test_jit_static_shapes_and_no_recompilation():
         assert isinstance(state, ReplayState)
         assert out.obs.shape == (16, 3) and out.reward.shape == (16,)
     assert traces == {"add": 1, "sample": 1}
+
     # Works inside a lax.scan (state is a valid, type-stable carry).
     def body(state, i):
         batch = jax.tree.map(lambda x: x + i.astype(x.dtype), _batch(0, 4))

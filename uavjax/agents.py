@@ -44,7 +44,11 @@ Metrics = dict[str, jax.Array]
 
 @dataclasses.dataclass(frozen=True)
 class AgentConfig:
-    """Hyper-parameters of DDPG / TD3 (defaults: TD3, the paper's values, SPEC §7)."""
+    """Hyper-parameters of DDPG / TD3 (defaults: TD3, the paper's values, SPEC §7).
+
+    ``algo="ddpg"`` requires ``num_critics=1, policy_delay=1, target_noise=0`` (checked),
+    so build DDPG with ``agent_config("ddpg")`` rather than ``AgentConfig(algo="ddpg")``.
+    """
 
     algo: str = bounded("td3", choices=ALGOS, doc="td3 or ddpg")
     actor_lr: float = bounded(1e-3, 0.0, lo_open=True, doc="Adam lr of the actor")
@@ -58,21 +62,27 @@ class AgentConfig:
     explore_noise: float = bounded(0.25, 0.0, doc="half-width of uniform exploration")
     num_critics: int = bounded(2, 1, 16, doc="critics in the ensemble")
     actor_hidden: tuple[int, ...] = bounded((256,) * 4, 1, doc="actor hidden widths")
-    critic_hidden: tuple[int, ...] = bounded((256, 256, 256, 128), 1,
-                                             doc="critic hidden widths")
-    max_grad_norm: float | None = bounded(None, 0.0, lo_open=True,
-                                          doc="global-norm gradient clip; null = off")
+    critic_hidden: tuple[int, ...] = bounded(
+        (256, 256, 256, 128), 1, doc="critic hidden widths"
+    )
+    max_grad_norm: float | None = bounded(
+        None, 0.0, lo_open=True, doc="global-norm gradient clip; null = off"
+    )
 
     def __post_init__(self):
         if self.algo == "ddpg":
             # DDPG is exactly TD3 with these three settings; anything else is a TD3
             # variant and should say so (algo: td3) rather than be logged as DDPG.
-            for key, want in (("num_critics", 1), ("policy_delay", 1),
-                              ("target_noise", 0.0)):
+            for key, want in (
+                ("num_critics", 1),
+                ("policy_delay", 1),
+                ("target_noise", 0.0),
+            ):
                 if getattr(self, key) != want:
                     raise ConfigError(
                         f"{key}: ddpg requires {want}, got {getattr(self, key)!r} "
-                        "(use algo: td3 for DDPG variants)")
+                        "(use algo: td3 for DDPG variants)"
+                    )
         if not self.actor_hidden:
             raise ConfigError("actor_hidden: needs at least one layer")
         if not self.critic_hidden:
@@ -146,8 +156,9 @@ class Agent(NamedTuple):
     act: Callable[[Params, jax.Array], jax.Array]
     explore: Callable[[Params, jax.Array, jax.Array], jax.Array]
     update: Callable[[AgentState, Transition, jax.Array], tuple[AgentState, Metrics]]
-    update_many: Callable[[AgentState, ReplayState, jax.Array, int],
-                          tuple[AgentState, Metrics]]
+    update_many: Callable[
+        [AgentState, ReplayState, jax.Array, int], tuple[AgentState, Metrics]
+    ]
     config: AgentConfig
     actor: Actor
     critic: CriticEnsemble
@@ -200,12 +211,14 @@ def make_agent(cfg: AgentConfig, obs_dim: int, action_dim: int) -> Agent:
 
     def explore(actor_params: Params, obs: jax.Array, key: jax.Array) -> jax.Array:
         action = act(actor_params, obs)
-        noise = jax.random.uniform(key, action.shape, action.dtype,
-                                   -cfg.explore_noise, cfg.explore_noise)
+        noise = jax.random.uniform(
+            key, action.shape, action.dtype, -cfg.explore_noise, cfg.explore_noise
+        )
         return jnp.clip(action + noise, -1.0, 1.0)
 
-    def update(state: AgentState, batch: Transition,
-               key: jax.Array) -> tuple[AgentState, Metrics]:
+    def update(
+        state: AgentState, batch: Transition, key: jax.Array
+    ) -> tuple[AgentState, Metrics]:
         reward = batch.reward.astype(jnp.float32)
         not_done = 1.0 - batch.done.astype(jnp.float32)
 
@@ -223,9 +236,11 @@ def make_agent(cfg: AgentConfig, obs_dim: int, action_dim: int) -> Agent:
             return jnp.sum(jnp.mean((q - target) ** 2, axis=-1)), q
 
         (critic_loss, q), critic_grads = jax.value_and_grad(
-            critic_loss_fn, has_aux=True)(state.critic_params)
+            critic_loss_fn, has_aux=True
+        )(state.critic_params)
         critic_updates, critic_opt = critic_tx.update(
-            critic_grads, state.critic_opt, state.critic_params)
+            critic_grads, state.critic_opt, state.critic_params
+        )
         critic_params = optax.apply_updates(state.critic_params, critic_updates)
 
         def actor_loss_fn(actor_params):
@@ -234,24 +249,34 @@ def make_agent(cfg: AgentConfig, obs_dim: int, action_dim: int) -> Agent:
 
         def delayed(_):
             actor_loss, actor_grads = jax.value_and_grad(actor_loss_fn)(
-                state.actor_params)
+                state.actor_params
+            )
             actor_updates, actor_opt = actor_tx.update(
-                actor_grads, state.actor_opt, state.actor_params)
+                actor_grads, state.actor_opt, state.actor_params
+            )
             actor_params = optax.apply_updates(state.actor_params, actor_updates)
             actor_target = optax.incremental_update(
-                actor_params, state.actor_target, cfg.tau)
+                actor_params, state.actor_target, cfg.tau
+            )
             critic_target = optax.incremental_update(
-                critic_params, state.critic_target, cfg.tau)
+                critic_params, state.critic_target, cfg.tau
+            )
             return actor_params, actor_opt, actor_target, critic_target, actor_loss
 
         def skipped(_):
-            return (state.actor_params, state.actor_opt, state.actor_target,
-                    state.critic_target, actor_loss_fn(state.actor_params))
+            return (
+                state.actor_params,
+                state.actor_opt,
+                state.actor_target,
+                state.critic_target,
+                actor_loss_fn(state.actor_params),
+            )
 
         step = state.step + 1
         is_delayed = step % cfg.policy_delay == 0
-        actor_params, actor_opt, actor_target, critic_target, actor_loss = \
-            jax.lax.cond(is_delayed, delayed, skipped, None)
+        actor_params, actor_opt, actor_target, critic_target, actor_loss = jax.lax.cond(
+            is_delayed, delayed, skipped, None
+        )
 
         new_state = AgentState(
             actor_params=actor_params,
@@ -273,8 +298,9 @@ def make_agent(cfg: AgentConfig, obs_dim: int, action_dim: int) -> Agent:
         }
         return new_state, metrics
 
-    def update_many(state: AgentState, replay_state: ReplayState, key: jax.Array,
-                    num_updates: int) -> tuple[AgentState, Metrics]:
+    def update_many(
+        state: AgentState, replay_state: ReplayState, key: jax.Array, num_updates: int
+    ) -> tuple[AgentState, Metrics]:
         def body(state, key):
             k_sample, k_update = jax.random.split(key)
             batch = replay_sample(replay_state, k_sample, cfg.batch_size)
@@ -286,5 +312,13 @@ def make_agent(cfg: AgentConfig, obs_dim: int, action_dim: int) -> Agent:
         metrics["nonfinite"] = nonfinite
         return state, metrics
 
-    return Agent(init=init, act=act, explore=explore, update=update,
-                 update_many=update_many, config=cfg, actor=actor, critic=critic)
+    return Agent(
+        init=init,
+        act=act,
+        explore=explore,
+        update=update,
+        update_many=update_many,
+        config=cfg,
+        actor=actor,
+        critic=critic,
+    )

@@ -34,8 +34,12 @@ def uniform_init(scale: float) -> Initializer:
 
 
 def _dense(x: jax.Array, features: int, scale: float, name: str) -> jax.Array:
-    return nn.Dense(features, kernel_init=uniform_init(scale),
-                    bias_init=uniform_init(scale), name=name)(x)
+    return nn.Dense(
+        features,
+        kernel_init=uniform_init(scale),
+        bias_init=uniform_init(scale),
+        name=name,
+    )(x)
 
 
 class MLP(nn.Module):

@@ -10,10 +10,13 @@ on / below the ground gives 0. Invalid (padding) rows are never hit.
 
 Each obstacle is the intersection of intervals of t: three slabs for a box; for a
 cylinder the infinite cylinder and the slab 0 ≤ z ≤ height. Faces, edges and caps
-therefore need no special cases. There is no division by zero: a direction component
-with magnitude below ``_TINY`` is replaced by ``_TINY``, which moves the ray by less than
-1e-17 m over any range used here, so rays parallel to a face or an axis get the exact
-answer with no 0/0. For a vertical ray the side of a cylinder is handled explicitly.
+therefore need no special cases. Division by zero is handled explicitly: a direction
+component with magnitude below ``_TINY`` is replaced by ``_TINY`` (the ray moves by less
+than 1e-17 m over any range used here), and every slab is widened by ``_EPS`` (1e-12 m)
+after its bounds are taken relative to the origin. So a ray parallel to an axis has a
+finite, huge slab parameter instead of 0/0 or ±inf, and a ray lying exactly in a face
+plane (grazing a face or a cap) gets the closed-set answer, i.e. touches it. For a
+vertical ray the side of a cylinder is handled explicitly. Ranges up to 1e6 m.
 
 Cost: with ``broad_phase=True`` (default) each origin keeps only its ``max_boxes`` /
 ``max_cylinders`` nearest obstacles within ``max_range`` (:func:`uavjax.scenes.nearby`,
@@ -40,6 +43,9 @@ from uavjax.scenes import Scene
 
 #: Direction components smaller than this in magnitude are treated as this (no 0/0).
 _TINY = 1e-20
+#: Slabs are widened by this (m): with ``1 / _TINY`` a bound on a face plane maps to
+#: ``_EPS / _TINY`` = 1e8 m, beyond any range, instead of 0.
+_EPS = 1e-12
 #: A ray with squared horizontal component below this is vertical for cylinder sides; a
 #: side hit would lie beyond radius / 1e-6 m, far out of range.
 _VERTICAL = 1e-12
@@ -178,13 +184,14 @@ def _cast_single(scene: Scene, origin: jax.Array, dirs: jax.Array, max_range,
     rays = _prepare(origin, dirs)
     best = _ground(rays, jnp.broadcast_to(max_range, dirs.shape[:1]))
     rel = scene.box_center - origin
-    best = _fold(_box, rays, best, (rel - scene.box_half, rel + scene.box_half,
-                                    scene.box_valid), loop, unroll)
+    best = _fold(_box, rays, best, ((rel - scene.box_half) - _EPS,
+                                    (rel + scene.box_half) + _EPS, scene.box_valid),
+                 loop, unroll)
     rxy = origin[:2] - scene.cyl_center
-    best = _fold(_cylinder, rays, best,
-                 (rxy[:, 0], rxy[:, 1], scene.cyl_radius,
-                  jnp.broadcast_to(-origin[2], scene.cyl_height.shape),
-                  scene.cyl_height - origin[2], scene.cyl_valid), loop, unroll)
+    z_lo = jnp.broadcast_to(-origin[2] - _EPS, scene.cyl_height.shape)
+    z_hi = (scene.cyl_height - origin[2]) + _EPS
+    best = _fold(_cylinder, rays, best, (rxy[:, 0], rxy[:, 1], scene.cyl_radius, z_lo,
+                                         z_hi, scene.cyl_valid), loop, unroll)
     return best, overflow
 
 

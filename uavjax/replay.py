@@ -71,8 +71,9 @@ def replay_init(capacity: int, example_transition: Any) -> ReplayState:
         lambda x: jnp.zeros((capacity, *jnp.shape(x)), jnp.result_type(x)),
         example_transition,
     )
-    return ReplayState(data=data, insert=jnp.int32(0), size=jnp.int32(0),
-                       capacity=capacity)
+    return ReplayState(
+        data=data, insert=jnp.int32(0), size=jnp.int32(0), capacity=capacity
+    )
 
 
 def replay_add(state: ReplayState, transitions: Any) -> ReplayState:
@@ -93,9 +94,11 @@ def replay_add(state: ReplayState, transitions: Any) -> ReplayState:
     skip = max(n - cap, 0)  # items overwritten within this very batch
     rows = (state.insert + skip + jnp.arange(n - skip, dtype=jnp.int32)) % cap
     data = jax.tree.map(
-        lambda buf, x: buf.at[rows].set(x[skip:].astype(buf.dtype),
-                                        unique_indices=True),
-        state.data, transitions,
+        lambda buf, x: buf.at[rows].set(
+            x[skip:].astype(buf.dtype), unique_indices=True
+        ),
+        state.data,
+        transitions,
     )
     insert = ((state.insert + n) % cap).astype(jnp.int32)
     size = jnp.minimum(state.size + n, cap).astype(jnp.int32)

@@ -36,8 +36,15 @@ EXIT_BAD_INPUT = 2
 EXIT_DIVERGED = 3
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line error (no usage block) and exit code 2."""
+
+    def error(self, message: str):
+        self.exit(EXIT_BAD_INPUT, f"error: {message} (see --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog="python -m uavjax.train", description=__doc__.split("\n\n")[0],
         epilog="Overrides: section.key=value (sections: train, agent, env).")
     p.add_argument("--num-envs", type=int, help="envs stepped together (default 64)")
@@ -249,7 +256,7 @@ def train(cfg, run_dir: Path, *, resume: bool = False, progress: bool = True) ->
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    args = build_parser().parse_intermixed_args(argv)
     from uavjax.training import run_config, run_config_from_dict
 
     try:

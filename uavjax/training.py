@@ -104,7 +104,13 @@ def run_config(*, scene: str = "urban", algo: str = "td3", obs: str | None = Non
     data["env"] = config_lib.merge(data["env"], {"avoidance": {"source": source}})
     from uavjax.env import env_config  # noqa: PLC0415 (env imports are heavy)
 
-    env_cfg = env_config(scene, data["env"])
+    try:
+        env_cfg = env_config(scene, data["env"])
+    except ConfigError as e:
+        msg = str(e)
+        if msg.split(":")[0].split(".")[0] in {f.name for f in dataclasses.fields(EnvConfig)}:
+            msg = "env." + msg
+        raise ConfigError(msg) from None
     train_cfg = config_lib.from_dict(TrainConfig, data["train"], prefix="train.")
     agent_cfg = config_lib.from_dict(AgentConfig, data["agent"], prefix="agent.")
     return RunConfig(train=train_cfg, agent=agent_cfg, env=env_cfg, scene=scene,

@@ -1,0 +1,620 @@
+"""Env steps/s against the number of envs, beside the bare MJX step of the same model.
+
+For every (observation mode, dynamics model, number of envs N) it times, in one run:
+
+* **env**: ``K`` steps of ``batch_env(env, N).step`` (auto-reset on) with uniform random
+  actions in ``[-1, 1]³``, inside one jitted ``lax.scan`` so no Python runs between steps;
+* **bare**: ``K`` × ``dyn.substeps`` plain ``mjx.step`` calls (``uavjax.dynamics.bare_step``)
+  of the same MJX model, ``vmap``-ed over the same N, from the env's own states — what one
+  env step costs in physics alone. ``ratio = env time / bare time`` is then the price of
+  sensing, collision, rewards, auto-reset and the controller.
+
+Each point: compile time (``lower().compile()``, reported apart), one warm-up call, then
+``--repeats`` timed calls (env and bare taking turns, so a changing machine load hits
+both alike), median. The env state threads through the calls, so episodes end and
+auto-reset as they do in training; the share of steps on which some env reset is
+reported. Points whose estimated time exceeds ``--max-seconds`` are skipped (listed in
+the output and the JSON), which on a CPU caps depth mode and the quadrotor.
+
+``--breakdown N`` (default 4096 for sensors + point mass) times the pieces of one env
+step separately at N envs, each ``vmap``-ed and jitted on its own from a steady-state
+batch: dynamics, swept-sphere collision (and its broad phase), range sensors (and their
+broad phase), target re-sampling, the full reset, the step without and with auto-reset,
+and the expert avoidance rule.
+
+    python benchmarks/bench_env.py --quick
+    python benchmarks/bench_env.py --envs 1,64,1024,4096 --modes sensors --dynamics point_mass
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _common as common  # noqa: E402
+
+from uavjax import env as env_lib  # noqa: E402
+from uavjax import sensors as sensors_lib  # noqa: E402
+from uavjax.avoidance import expert_says_avoid  # noqa: E402
+from uavjax.collision import swept_sphere  # noqa: E402
+from uavjax.dynamics import bare_step, make_dynamics, position  # noqa: E402
+from uavjax.env import make_env  # noqa: E402
+from uavjax.scenes import nearby, sample_target  # noqa: E402
+from uavjax.wrappers import batch_env  # noqa: E402
+
+#: The issue's target: sensors mode (point mass) at 4096 envs ≤ this × bare mjx.step.
+TARGET_RATIO = 1.5
+TARGET_ENVS = 4096
+
+
+def steps_per_call(n: int, target_env_steps: int, k_min: int, k_max: int) -> int:
+    """K: about ``target_env_steps`` env steps per timed call, within [k_min, k_max]."""
+    return int(min(k_max, max(k_min, round(target_env_steps / n))))
+
+
+def make_env_run(benv, n: int, k: int):
+    """``(state, key) -> (state, key, any_reset [K], resets [K])``: K random-action steps."""
+
+    def run(carry):
+        state, key = carry
+        key, sub = jax.random.split(key)
+
+        def body(s, kk):
+            action = jax.random.uniform(kk, (n, 3), minval=-1.0, maxval=1.0)
+            s = benv.step(s, action)
+            finished = s.done | s.truncated
+            return s, (jnp.any(finished), jnp.sum(finished))
+
+        state, (any_reset, resets) = jax.lax.scan(body, state, jax.random.split(sub, k))
+        return state, key, any_reset, resets
+
+    return run
+
+
+def make_bare_run(dyn, k: int):
+    """``data [N] -> data [N]``: K × substeps plain ``mjx.step`` over a batch of Data."""
+    step = jax.vmap(bare_step, in_axes=(None, 0))
+    model, substeps = dyn.mjx_model, dyn.config.substeps
+
+    def run(data):
+        def control_step(d, _):
+            d = jax.lax.fori_loop(0, substeps, lambda _, x: step(model, x), d)
+            return d, None
+
+        data, _ = jax.lax.scan(control_step, data, None, length=k)
+        return data
+
+    return run
+
+
+def bench_point(env, dyn, n: int, k: int, args, seed: int = 0) -> dict[str, Any]:
+    """Times env and bare at ``n`` envs, ``k`` steps per call."""
+    benv = batch_env(env, n)
+    state = jax.jit(benv.reset)(jax.random.key(seed))
+    env_run, env_compile = common.compile_timed(
+        make_env_run(benv, n, k), (state, jax.random.key(seed + 1))
+    )
+    data = jax.jit(jax.vmap(dyn.to_data))(state.sim.dyn)
+    bare_run, bare_compile = common.compile_timed(make_bare_run(dyn, k), data)
+
+    stats = {"any_reset": [], "resets": []}
+
+    def env_call(carry):
+        state, key, any_reset, resets = env_run(carry[:2])
+        stats["any_reset"].append(any_reset)
+        stats["resets"].append(resets)
+        return state, key
+
+    (t_env, t_bare), _ = common.time_interleaved(
+        [env_call, bare_run],
+        [(state, jax.random.key(seed + 1)), data],
+        warmup=1,
+        repeats=args.repeats,
+    )
+    timed = slice(1, None)  # the warm-up call's episodes start from the first reset
+    any_reset = float(jnp.mean(jnp.stack(stats["any_reset"][timed]).astype(float)))
+    resets = float(jnp.mean(jnp.stack(stats["resets"][timed]).astype(float)))
+    steps = n * k
+    return {
+        "num_envs": n,
+        "steps_per_call": k,
+        "substeps": dyn.config.substeps,
+        "env_steps_per_s": steps / t_env.wall,
+        "bare_steps_per_s": steps / t_bare.wall,
+        "ratio": t_env.wall / t_bare.wall,
+        "ratio_cpu_time": t_env.cpu / t_bare.cpu,
+        "env_call_s": t_env.wall,
+        "bare_call_s": t_bare.wall,
+        "env_compile_s": env_compile,
+        "bare_compile_s": bare_compile,
+        "env_times": t_env,
+        "bare_times": t_bare,
+        "share_of_steps_with_a_reset": any_reset,
+        "resets_per_step": resets,
+        "load_average": list(os.getloadavg()),
+    }
+
+
+# --------------------------------------------------------------------------- breakdown
+
+
+def _time_piece(fn, fn_args, repeats: int) -> tuple[common.Timing, float, Any]:
+    """Compiles ``fn`` for ``fn_args`` and times calls on the same inputs."""
+    compiled, compile_s = common.compile_timed(fn, *fn_args)
+    out = jax.block_until_ready(compiled(*fn_args))
+    timing, _ = common.time_calls(
+        lambda c: (c[0], compiled(*c[0])), (fn_args, None), warmup=0, repeats=repeats
+    )
+    return timing, compile_s, out
+
+
+def steady_state(env, n: int, steps: int = 8):
+    """A batch ``steps`` random-action steps after reset (typical positions, resets)."""
+    benv = batch_env(env, n)
+    state = jax.jit(benv.reset)(jax.random.key(0))
+    run = jax.jit(make_env_run(benv, n, steps))
+    state, _, _, _ = run((state, jax.random.key(1)))
+    return state
+
+
+def pieces(env, dyn, n: int, args) -> list[dict[str, Any]]:
+    """Each piece of one env step, ``vmap``-ed and jitted on its own, at ``n`` envs.
+
+    The scene and configs are closed over (constants, as inside the env); only per-env
+    arrays are arguments.
+    """
+    cfg = env.config
+    sc, ac = cfg.sensors, cfg.avoidance
+    scene = env.scene
+    state = steady_state(env, n)
+    sim = state.sim
+    action = jax.random.uniform(jax.random.key(2), (n, 3), minval=-1.0, maxval=1.0)
+    keys = jax.random.split(jax.random.key(3), n)
+    p0 = position(sim.dyn)
+    v_cmd = jnp.clip(sim.v_cmd + action, -3.0, 3.0)
+    p1 = p0 + cfg.dynamics.control_dt * sim.dyn.qvel[:, :3]
+    reach = jnp.linalg.norm(p1 - p0, axis=-1) + cfg.uav_radius
+    heading = sim.dyn.heading
+    data = jax.vmap(dyn.to_data)(sim.dyn)
+    substeps = dyn.config.substeps
+    v_bare = jax.vmap(bare_step, in_axes=(None, 0))
+    mb, mc = sc.max_boxes, sc.max_cylinders
+
+    def bare(d):
+        return jax.lax.fori_loop(0, substeps, lambda _, x: v_bare(dyn.mjx_model, x), d)
+
+    def collide(a, b):
+        return jax.vmap(
+            lambda a, b: swept_sphere(
+                scene, a, b, cfg.uav_radius, max_boxes=mb, max_cylinders=mc
+            )
+        )(a, b)
+
+    def broad(p, r):
+        return jax.vmap(lambda p, r: nearby(scene, p, r, mb, mc)[1])(p, r)
+
+    def top_k(p):
+        d_box = jnp.linalg.norm(p[:, None, :] - scene.box_center[None], axis=-1)
+        d_cyl = jnp.linalg.norm(p[:, None, :2] - scene.cyl_center[None], axis=-1)
+        return (
+            jax.lax.top_k(-d_box, min(mb, scene.num_boxes)),
+            jax.lax.top_k(-d_cyl, min(mc, scene.num_cylinders)),
+        )
+
+    range_reach = jnp.full((n,), sc.range)
+    kb, kc = scene.num_boxes, scene.num_cylinders
+    table = [
+        ("bare mjx.step x substeps", "physics only: the reference", bare, (data,)),
+        (
+            "dynamics (dyn.step)",
+            "controller + substeps x mjx.step + heading",
+            jax.vmap(dyn.step),
+            (sim.dyn, v_cmd),
+        ),
+        (
+            "swept_sphere",
+            "broad phase + (30 golden + 24 bisection) x 32 obstacles",
+            collide,
+            (p0, p1),
+        ),
+        (
+            "  its broad phase",
+            "nearby(): distance to all + top_k, reach |seg|+r",
+            broad,
+            (p0, reach),
+        ),
+        (
+            "range_readings",
+            "12 rays: broad phase + scan over 32 obstacles",
+            jax.vmap(lambda p, h, k: sensors_lib.range_readings(scene, p, h, sc, k)),
+            (p0, heading, keys),
+        ),
+        ("  its broad phase", "nearby(), reach 30 m", broad, (p0, range_reach)),
+        (
+            "  lax.top_k alone",
+            f"[N, {kb}] -> {min(mb, kb)} and [N, {kc}] -> {min(mc, kc)}",
+            top_k,
+            (p0,),
+        ),
+        (
+            "sample_target",
+            f"16 candidates x point_clearance over all {kb + kc} obstacles",
+            jax.vmap(lambda k: sample_target(scene, k)),
+            (keys,),
+        ),
+        (
+            "env.reset",
+            "target + sensors + avoidance state",
+            jax.vmap(env.reset),
+            (keys,),
+        ),
+        (
+            "expert_says_avoid",
+            "2 rays, broad phase 40 m (only with avoidance=expert)",
+            jax.vmap(lambda p, t: expert_says_avoid(scene, p, t, ac)),
+            (p0, sim.target),
+        ),
+    ]
+    if cfg.obs == "depth":
+        table.insert(
+            6,
+            (
+                "depth_raster",
+                "H x W rays: broad phase + scan over 32 obstacles",
+                jax.vmap(lambda p, h, k: sensors_lib.depth_raster(scene, p, h, sc, k)),
+                (p0, heading, keys),
+            ),
+        )
+    rows = []
+    for name, what, fn, fn_args in table:
+        timing, compile_s, _ = _time_piece(fn, fn_args, args.repeats)
+        rows.append(
+            {
+                "piece": name.strip(),
+                "sub": name.startswith(" "),
+                "what": what,
+                "num_envs": n,
+                "wall_s": timing.wall,
+                "cpu_s": timing.cpu,
+                "times": timing,
+                "compile_s": compile_s,
+            }
+        )
+    bare_s = rows[0]["wall_s"]
+    for r in rows:
+        r["x_bare"] = r["wall_s"] / bare_s
+    return rows
+
+
+@contextlib.contextmanager
+def _stubbed(names: tuple[str, ...]):
+    """Replaces library functions by trivial ones while an env is built and traced.
+
+    Only this process's module attributes change (looked up when the env is traced);
+    the library's files are untouched.
+    """
+
+    def no_collision(scene, p0, p1, radius, **_):
+        return p1[2] <= radius, jnp.ones((), jnp.float32)  # the ground only
+
+    def no_ranges(scene, pos, heading, cfg, key=None):
+        readings = jnp.full((sensors_lib.NUM_RANGE_SENSORS,), cfg.range) + 0.0 * pos[0]
+        return readings, jnp.zeros((), bool)
+
+    def fixed_target(scene, key):
+        bearing = jax.random.uniform(key, (), maxval=2 * jnp.pi)
+        return scene.start + jnp.stack(
+            [300.0 * jnp.cos(bearing), 300.0 * jnp.sin(bearing), 10.0]
+        )
+
+    stubs = {
+        "swept_sphere": (env_lib, "swept_sphere", no_collision),
+        "range_readings": (sensors_lib, "range_readings", no_ranges),
+        "sample_target": (env_lib, "sample_target", fixed_target),
+    }
+    saved = []
+    try:
+        for name in names:
+            module, attr, stub = stubs[name]
+            saved.append((module, attr, getattr(module, attr)))
+            setattr(module, attr, stub)
+        yield
+    finally:
+        for module, attr, original in reversed(saved):
+            setattr(module, attr, original)
+
+
+ABLATIONS = (
+    ((), "the env step as benchmarked"),
+    (("sample_target",), "target re-sampling in reset -> a random bearing at 300 m"),
+    (("swept_sphere",), "swept-sphere collision -> ground test only"),
+    (("range_readings",), "range sensors -> constant readings"),
+    (
+        ("sample_target", "swept_sphere", "range_readings"),
+        "all three: what is left is dynamics, rewards, avoidance state, bookkeeping",
+    ),
+)
+
+
+def ablations(scene: str, n: int, args) -> list[dict[str, Any]]:
+    """The whole auto-reset env step at ``n`` envs with pieces stubbed out, in context.
+
+    Unlike :func:`pieces`, each piece is measured inside the step as XLA fuses it, by
+    the time it saves when removed. Every variant steps from the same steady-state
+    batch, in which some env finishes, so the reset branch runs.
+    """
+    rows = []
+    for names, what in ABLATIONS:
+        with _stubbed(names):
+            env = make_env(scene, obs="sensors", dynamics="point_mass")
+            state = steady_state(env, n)
+            benv = batch_env(env, n, auto_reset=True)
+            plain = batch_env(env, n, auto_reset=False)
+            action = jax.random.uniform(
+                jax.random.key(2), (n, 3), minval=-1.0, maxval=1.0
+            )
+            t_auto, c_auto, out = _time_piece(benv.step, (state, action), args.repeats)
+            t_plain, _, _ = _time_piece(plain.step, (state, action), args.repeats)
+        rows.append(
+            {
+                "removed": list(names),
+                "what": what,
+                "num_envs": n,
+                "step_s": t_auto.wall,
+                "step_no_reset_s": t_plain.wall,
+                "step_times": t_auto,
+                "step_no_reset_times": t_plain,
+                "compile_s": c_auto,
+                "finished_in_step": int(jnp.sum(out.done | out.truncated)),
+            }
+        )
+    full = rows[0]["step_s"]
+    for r in rows:
+        r["saves_s"] = full - r["step_s"]
+        r["saves_share"] = r["saves_s"] / full
+    return rows
+
+
+# --------------------------------------------------------------------------- main
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument(
+        "--quick", action="store_true", help="small grid and short calls (development)"
+    )
+    p.add_argument(
+        "--envs",
+        type=common.int_list,
+        default=None,
+        help="numbers of envs (default 1,16,256,1024,4096,16384,65536; "
+        "--quick: 1,64,1024)",
+    )
+    p.add_argument("--modes", type=common.str_list, default=["sensors", "depth"])
+    p.add_argument(
+        "--dynamics", type=common.str_list, default=["point_mass", "quadrotor"]
+    )
+    p.add_argument("--scene", default="urban")
+    p.add_argument(
+        "--steps",
+        type=int,
+        default=None,
+        help="K steps per timed call (default: about --env-steps / N)",
+    )
+    p.add_argument(
+        "--env-steps",
+        type=int,
+        default=None,
+        help="env steps per timed call when K is automatic "
+        "(default 16384; --quick 2048)",
+    )
+    p.add_argument("--repeats", type=int, default=3, help="timed calls per point (≥3)")
+    p.add_argument(
+        "--max-seconds",
+        type=float,
+        default=None,
+        help="skip points estimated to take longer than this to time "
+        "(warm-up + repeats, env + bare; default 60, --quick 15)",
+    )
+    p.add_argument(
+        "--breakdown",
+        type=int,
+        default=None,
+        help="N for the per-piece profile of sensors + point mass "
+        "(default 4096; 0: off)",
+    )
+    p.add_argument(
+        "--json",
+        default=None,
+        help="output (default benchmarks/results/env_<device>.json); rows "
+        "of an existing file are kept unless re-measured",
+    )
+    p.add_argument(
+        "--no-merge",
+        action="store_true",
+        help="overwrite the JSON instead of merging rows into it",
+    )
+    args = p.parse_args(argv)
+    if args.envs is None:
+        args.envs = (
+            [1, 64, 1024] if args.quick else [1, 16, 256, 1024, 4096, 16384, 65536]
+        )
+    if args.env_steps is None:
+        args.env_steps = 2048 if args.quick else 16384
+    if args.max_seconds is None:
+        args.max_seconds = 15.0 if args.quick else 60.0
+    if args.breakdown is None:
+        args.breakdown = 0 if args.quick else TARGET_ENVS
+    if args.repeats < 3:
+        p.error("--repeats: at least 3")
+    return args
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    info = common.print_environment("bench_env: env steps/s vs bare mjx.step")
+    k_min, k_max = (2, 16) if args.quick else (4, 64)
+    rows, skipped = [], []
+    print(
+        f"# scene {args.scene}; random actions; K steps per call in one lax.scan "
+        f"(Python excluded); median of {args.repeats} after 1 warm-up; "
+        f"points estimated > {args.max_seconds:.0f} s skipped"
+    )
+    header = (
+        f"{'mode':8} {'dynamics':10} {'N':>6} {'K':>3} {'env steps/s':>12} "
+        f"{'bare steps/s':>13} {'env/bare':>8} {'(cpu t)':>7} {'compile env':>11}"
+        f" {'bare':>5} {'reset steps':>11}"
+    )
+    print(header)
+    for dyn_name in args.dynamics:
+        for mode in args.modes:
+            env = make_env(args.scene, obs=mode, dynamics=dyn_name)
+            dyn = make_dynamics(env.config.dynamics)
+            per_step = None  # wall seconds per env step per env, from the last point
+            for n in sorted(args.envs):
+                k = args.steps or steps_per_call(n, args.env_steps, k_min, k_max)
+                if per_step is not None:
+                    estimate = per_step * n * k * (1 + args.repeats)
+                    if estimate > args.max_seconds:
+                        why = (
+                            f"estimated {estimate:.0f} s to time > --max-seconds "
+                            f"{args.max_seconds:.0f}"
+                        )
+                        skipped.append(
+                            {
+                                "mode": mode,
+                                "dynamics": dyn_name,
+                                "num_envs": n,
+                                "reason": why,
+                            }
+                        )
+                        print(f"{mode:8} {dyn_name:10} {n:>6} skipped: {why}")
+                        continue
+                r = bench_point(env, dyn, n, k, args)
+                r.update(mode=mode, dynamics=dyn_name, scene=args.scene)
+                rows.append(r)
+                # Per-env cost only falls with N, so this over-estimates larger N.
+                per_step = (r["env_call_s"] + r["bare_call_s"]) / (n * k)
+                print(
+                    f"{mode:8} {dyn_name:10} {n:>6} {k:>3} "
+                    f"{common.fmt_rate(r['env_steps_per_s']):>12} "
+                    f"{common.fmt_rate(r['bare_steps_per_s']):>13} "
+                    f"{r['ratio']:>8.2f} {r['ratio_cpu_time']:>7.2f} "
+                    f"{r['env_compile_s']:>10.1f}s {r['bare_compile_s']:>4.1f}s "
+                    f"{r['share_of_steps_with_a_reset']:>10.0%}",
+                    flush=True,
+                )
+
+    target = next(
+        (
+            r
+            for r in rows
+            if r["mode"] == "sensors"
+            and r["dynamics"] == "point_mass"
+            and r["num_envs"] == TARGET_ENVS
+        ),
+        None,
+    )
+    if target is not None:
+        verdict = "met" if target["ratio"] <= TARGET_RATIO else "MISSED"
+        print(
+            f"# target: sensors/point_mass at {TARGET_ENVS} envs costs "
+            f"{target['ratio']:.2f}x bare mjx.step (wall; {target['ratio_cpu_time']:.2f}x"
+            f" in CPU time); goal <= {TARGET_RATIO}x: {verdict}"
+        )
+
+    piece_rows, ablation_rows = [], []
+    if args.breakdown:
+        n = args.breakdown
+        env = make_env(args.scene, obs="sensors", dynamics="point_mass")
+        dyn = make_dynamics(env.config.dynamics)
+        print(
+            f"# breakdown 1/2: sensors/point_mass at {n} envs, the pieces of one env "
+            "step, each vmapped and jitted alone (median wall ms)"
+        )
+        print(f"{'piece':26} {'ms':>8} {'x bare':>7}  what")
+        piece_rows = pieces(env, dyn, n, args)
+        for r in piece_rows:
+            name = ("  " if r["sub"] else "") + r["piece"]
+            print(
+                f"{name:26} {1e3 * r['wall_s']:>8.1f} {r['x_bare']:>7.2f}  {r['what']}",
+                flush=True,
+            )
+        bare_s = piece_rows[0]["wall_s"]
+        print(
+            f"# breakdown 2/2: the whole env step at {n} envs with pieces stubbed out "
+            "(median wall ms; 'saves' = full step - this step)"
+        )
+        print(
+            f"{'removed':42} {'step':>8} {'x bare':>7} {'saves':>8} {'share':>6} "
+            f"{'no reset':>9} {'finished':>8}"
+        )
+        ablation_rows = ablations(args.scene, n, args)
+        for r in ablation_rows:
+            name = " + ".join(r["removed"]) or "nothing (full step)"
+            print(
+                f"{name:42} {1e3 * r['step_s']:>8.1f} {r['step_s'] / bare_s:>7.2f} "
+                f"{1e3 * r['saves_s']:>8.1f} {r['saves_share']:>6.0%} "
+                f"{1e3 * r['step_no_reset_s']:>9.1f} {r['finished_in_step']:>8}",
+                flush=True,
+            )
+
+    path = Path(args.json) if args.json else common.default_json_path("env")
+    payload = {
+        "benchmark": "env",
+        "environment": info,
+        "target_ratio": TARGET_RATIO,
+        "target_envs": TARGET_ENVS,
+        "rows": rows,
+        "skipped": skipped,
+        "breakdown": piece_rows,
+        "ablations": ablation_rows,
+    }
+    if path.exists() and not args.no_merge:
+        payload = _merge(json.loads(path.read_text()), payload)
+    common.write_json(path, payload)
+    print(f"# wrote {path}")
+    return 0
+
+
+def _merge(old: dict[str, Any], new: dict[str, Any]) -> dict[str, Any]:
+    """New rows replace old ones of the same (mode, dynamics, scene, N); rest kept."""
+
+    def key(r):
+        return (r.get("mode"), r.get("dynamics"), r.get("scene"), r.get("num_envs"))
+
+    fresh = {key(r) for r in new["rows"]} | {key(r) for r in new["skipped"]}
+    out = dict(new)
+    out["rows"] = sorted(
+        [r for r in old.get("rows", []) if key(r) not in fresh] + new["rows"],
+        key=lambda r: tuple(map(str, key(r)[:3])) + (r["num_envs"],),
+    )
+    measured = {key(r) for r in out["rows"]}
+    out["skipped"] = [
+        r
+        for r in old.get("skipped", [])
+        if key(r) not in fresh and key(r) not in measured
+    ] + new["skipped"]
+    out["breakdown"] = new["breakdown"] or old.get("breakdown", [])
+    out["ablations"] = new["ablations"] or old.get("ablations", [])
+    out["previous_environments"] = (
+        old.get("previous_environments", []) + [old.get("environment")]
+    )[-10:]
+    return out
+
+
+if __name__ == "__main__":
+    start = time.perf_counter()
+    code = main()
+    print(f"# total {time.perf_counter() - start:.0f} s")
+    raise SystemExit(code)

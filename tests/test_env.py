@@ -1,0 +1,200 @@
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from uavjax.dynamics import make_dynamics
+from uavjax.env import METRIC_NAMES, make_env
+from uavjax.scenes import Scene
+from uavjax.wrappers import batch_env
+
+
+@pytest.fixture(scope="module")
+def env():
+    return make_env("urban")
+
+
+@pytest.fixture(scope="module")
+def jitted(env):
+    return jax.jit(env.reset), jax.jit(env.step)
+
+
+def wall_scene(env, wall_x=None):
+    """A scene with nothing in it but (optionally) one wall across the x axis."""
+    s = env.scene
+    f = jnp.float32
+    bc = jnp.zeros((2, 3), f)
+    bh = jnp.zeros((2, 3), f)
+    bv = jnp.zeros(2, bool)
+    if wall_x is not None:
+        bc = bc.at[0].set(jnp.array([wall_x, 0.0, 30.0]))
+        bh = bh.at[0].set(jnp.array([0.1, 50.0, 30.0]))
+        bv = bv.at[0].set(True)
+    return Scene(bc, bh, bv, jnp.zeros((1, 2), f), jnp.zeros(1, f), jnp.zeros(1, f),
+                 jnp.zeros(1, bool), s.arena_half, s.ceiling, s.start,
+                 s.target_distance, s.target_height, s.target_clearance)
+
+
+def placed(env, state, pos, target, vel=(0.0, 0.0, 0.0), scene=None):
+    """The state with the UAV at ``pos``, the target at ``target``."""
+    dyn = make_dynamics(env.config.dynamics)
+    d = dyn.init(jnp.asarray(pos, jnp.float32), jnp.asarray(vel, jnp.float32))
+    sim = state.sim.replace(dyn=d, v_cmd=jnp.asarray(vel, jnp.float32),
+                            target=jnp.asarray(target, jnp.float32),
+                            init_distance=jnp.linalg.norm(jnp.asarray(target) -
+                                                          jnp.asarray(pos)))
+    if scene is not None:
+        sim = sim.replace(scene=scene)
+    return state.replace(sim=sim)
+
+
+def test_observation_layout(env, jitted):
+    reset, step = jitted
+    s = reset(jax.random.key(0))
+    assert env.obs_size == 20 and s.obs.shape == (20,)
+    # Readings / range in [0, 1]; at the start, 10 m up: d1 = 10 / 30.
+    assert float(s.obs[0]) == pytest.approx(10.0 / 30.0, abs=1e-4)
+    np.testing.assert_allclose(s.obs[12:15], [1.0, 0.0, 0.0])  # heading +x
+    np.testing.assert_allclose(s.obs[15:18], 0.0)  # at rest
+    assert float(s.obs[18]) == pytest.approx(1.0)  # distance / initial distance
+    target = np.asarray(s.sim.target)
+    bearing = np.degrees(np.arctan2(target[1], target[0]))
+    assert float(s.obs[19]) == pytest.approx(bearing / 180.0, abs=1e-4)
+    s2 = step(s, jnp.array([1.0, 0.0, 0.0]))
+    # Commanded +1 m/s along x: velocity / v_max ≈ 0.1.
+    assert float(s2.obs[15]) == pytest.approx(0.1, abs=0.01)
+    assert set(s2.metrics) == set(METRIC_NAMES)
+
+
+def test_flag_appended_and_depth_mode():
+    e = make_env("urban", avoidance="expert")
+    s = jax.jit(e.reset)(jax.random.key(0))
+    assert e.obs_size == 21 and s.obs.shape == (21,)
+    assert float(s.obs[-1]) in (0.0, 1.0)
+    d = make_env("urban", obs="depth", sensors={"depth_width": 8, "depth_height": 8})
+    s = jax.jit(d.reset)(jax.random.key(0))
+    assert d.obs_size == 1 + 64 + 8
+    assert s.info["depth"].shape == (8, 8)
+    assert float(s.info["depth"].min()) >= 0.0 and float(s.info["depth"].max()) <= 1.0
+    enc = make_env("urban", obs="depth", encoder=lambda r: jnp.full((40,), r.mean()),
+                   sensors={"depth_width": 8, "depth_height": 8}, avoidance="expert")
+    assert enc.obs_size == 50
+    assert jax.jit(enc.reset)(jax.random.key(0)).obs.shape == (50,)
+
+
+def test_determinism_and_no_recompilation(jitted):
+    reset, step = jitted
+    acts = jax.random.uniform(jax.random.key(5), (10, 3), minval=-1, maxval=1)
+
+    def run(seed):
+        s = reset(jax.random.key(seed))
+        out = []
+        for a in acts:
+            s = step(s, a)
+            out.append(np.asarray(s.obs))
+        return np.stack(out)
+
+    np.testing.assert_array_equal(run(1), run(1))
+    assert not np.array_equal(run(1), run(2))
+    assert step._cache_size() == 1 and reset._cache_size() == 1
+
+
+def test_batch_equals_loop(env, jitted):
+    reset, step = jitted
+    benv = batch_env(env, 3, auto_reset=False)
+    bs = jax.jit(benv.reset)(jax.random.key(7))
+    keys = jax.random.split(jax.random.key(7), 3)
+    singles = [reset(k) for k in keys]
+    acts = jax.random.uniform(jax.random.key(8), (4, 3, 3), minval=-1, maxval=1)
+    bstep = jax.jit(benv.step)
+    for a in acts:
+        bs = bstep(bs, a)
+        singles = [step(s, a[i]) for i, s in enumerate(singles)]
+    for i, s in enumerate(singles):
+        np.testing.assert_allclose(bs.obs[i], s.obs, rtol=1e-5, atol=1e-5)
+        assert float(bs.reward[i]) == pytest.approx(float(s.reward), abs=1e-5)
+
+
+def test_arrival_ends_episode_with_reward():
+    env = make_env("urban", random_scene=True)
+    s = placed(env, env.reset(jax.random.key(0)), (0, 0, 10), (20, 0, 10),
+               scene=wall_scene(env))
+    step = jax.jit(env.step)
+    for _ in range(10):
+        s = step(s, jnp.array([1.0, 0.0, 0.0]))
+        if bool(s.done):
+            break
+    assert bool(s.done) and not bool(s.truncated)
+    assert float(s.metrics["arrived"]) == 1.0
+    assert float(s.metrics["reward/arrival"]) == 8.0
+
+
+def test_collision_ends_episode():
+    env = make_env("urban", random_scene=True)
+    # At 10 m/s towards a 0.2 m wall 20 m ahead: it must not tunnel through.
+    s = placed(env, env.reset(jax.random.key(0)), (0, 0, 10), (300, 0, 10),
+               vel=(10, 0, 0), scene=wall_scene(env, wall_x=20.0))
+    step = jax.jit(env.step)
+    for _ in range(8):
+        s = step(s, jnp.array([1.0, 0.0, 0.0]))
+        assert float(s.info["position"][0]) < 21.0 or bool(s.done)
+        if bool(s.done):
+            break
+    assert bool(s.done) and float(s.metrics["collided"]) == 1.0
+    assert float(s.metrics["reward/collision"]) == -12.0
+
+
+def test_out_of_range_and_timeout():
+    env = make_env("urban", random_scene=True, max_steps=5)
+    s0 = env.reset(jax.random.key(0))
+    step = jax.jit(env.step)
+    s = placed(env, s0, (597, 0, 10), (300, 0, 10), vel=(10, 0, 0),
+               scene=wall_scene(env))
+    s = step(s, jnp.array([1.0, 0.0, 0.0]))
+    assert bool(s.done) and float(s.metrics["out_of_range"]) == 1.0
+    assert float(s.metrics["reward/out_of_range"]) == -12.0
+    s = placed(env, s0, (0, 0, 10), (300, 0, 10), scene=wall_scene(env))
+    for i in range(5):
+        assert not bool(s.truncated)
+        s = step(s, jnp.zeros(3))
+    assert bool(s.truncated) and not bool(s.done) and int(s.sim.steps) == 5
+
+
+def test_auto_reset_draws_new_targets():
+    env = make_env("urban", max_steps=3)
+    benv = batch_env(env, 4)
+    s = jax.jit(benv.reset)(jax.random.key(0))
+    first = np.asarray(s.sim.target)
+    step = jax.jit(benv.step)
+    for _ in range(3):
+        s = step(s, jnp.zeros((4, 3)))
+    assert bool(jnp.all(s.truncated))
+    new = np.asarray(s.sim.target)
+    assert np.all(np.linalg.norm(new - first, axis=-1) > 1.0)
+    assert len({tuple(t) for t in new.round(3)}) == 4
+    assert np.all(np.asarray(s.sim.steps) == 0)
+    np.testing.assert_allclose(np.asarray(s.info["position"]),
+                               np.broadcast_to(np.asarray(env.scene.start), (4, 3)))
+    # The final observation of the finished episode is kept for the replay buffer.
+    assert not np.allclose(s.info["final_obs"], s.obs)
+
+
+def test_random_and_adversarial_actions_stay_finite():
+    env = make_env("urban")
+    benv = batch_env(env, 64)
+    s = jax.jit(benv.reset)(jax.random.key(0))
+    bad = jnp.array([[jnp.nan, 0, 0], [jnp.inf, -jnp.inf, 1e30], [1e9, -1e9, 0.5]])
+
+    @jax.jit
+    def run(s, key):
+        def body(s, k):
+            a = jax.random.uniform(k, (64, 3), minval=-1.5, maxval=1.5)
+            a = a.at[:3].set(bad)
+            s = benv.step(s, a)
+            return s, (jnp.all(jnp.isfinite(s.obs)), jnp.all(jnp.isfinite(s.reward)),
+                       jnp.sum(s.metrics["nonfinite_action"]))
+        return jax.lax.scan(body, s, jax.random.split(key, 600))
+
+    s, (obs_ok, rew_ok, nonfinite) = run(s, jax.random.key(1))
+    assert bool(jnp.all(obs_ok)) and bool(jnp.all(rew_ok))
+    assert int(nonfinite[0]) == 2  # rows 0 and 1 hold NaN / inf

@@ -1,0 +1,285 @@
+"""Result pictures of the paper as PNG: ma-reward curves (fig. 7) and trajectories (fig. 8).
+
+Pure plotting helpers on NumPy arrays (matplotlib's Agg backend, no display). Every PNG
+is written to a temporary file in the target directory and renamed into place, so a
+reader never sees a half-written picture.
+
+* :func:`plot_reward_curves`: ma-reward against episodes, several models on one axis.
+* :func:`plot_trajectories`: a top-down and a 3-D panel of evaluation trajectories over
+  the scene, each coloured by its outcome, with the start and the targets marked.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
+
+from uavjax.evaluation import OUTCOMES  # noqa: E402
+from uavjax.plot_scene import draw_3d, draw_top  # noqa: E402
+from uavjax.scenes import Scene  # noqa: E402
+
+#: Colour and legend label of each outcome, in the order of ``evaluation.OUTCOMES``.
+OUTCOME_STYLE = {
+    "success": ("tab:green", "success"),
+    "collision": ("tab:red", "collision"),
+    "out_of_range": ("tab:purple", "out of range"),
+    "timeout": ("tab:orange", "time-out"),
+}
+
+
+def _save_atomic(fig, out_png: str | Path, dpi: int) -> Path:
+    """Saves ``fig`` to ``out_png`` through a temporary file and a rename; closes it."""
+    out = Path(out_png)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.stem}.tmp.png")
+    try:
+        fig.savefig(tmp, dpi=dpi)
+        tmp.replace(out)
+    finally:
+        plt.close(fig)
+        tmp.unlink(missing_ok=True)
+    return out
+
+
+def plot_reward_curves(
+    curves: Mapping[str, tuple[np.ndarray, np.ndarray]],
+    out_png: str | Path,
+    title: str = "ma-reward",
+    *,
+    dpi: int = 120,
+) -> Path:
+    """Plots ma-reward against episodes for several models on one axis (paper fig. 7).
+
+    Args:
+      curves: ``{label: (episodes [E], ma_reward [E])}``; an empty curve is skipped.
+      out_png: the PNG path (its directory is created).
+      title: the figure title.
+      dpi: resolution.
+
+    Returns:
+      The path written.
+    """
+    fig, ax = plt.subplots(figsize=(8, 5))
+    drawn = 0
+    for label, (episodes, ma) in curves.items():
+        episodes, ma = np.asarray(episodes, float), np.asarray(ma, float)
+        if episodes.shape != ma.shape:
+            plt.close(fig)
+            raise ValueError(
+                f"curve {label!r}: episodes {episodes.shape} and ma_reward "
+                f"{ma.shape} differ in shape"
+            )
+        if episodes.size == 0:
+            continue
+        ax.plot(episodes, ma, lw=1.5, label=label)
+        drawn += 1
+    if drawn == 0:
+        ax.text(
+            0.5,
+            0.5,
+            "no finished episodes",
+            ha="center",
+            va="center",
+            transform=ax.transAxes,
+            color="grey",
+        )
+    ax.set_xlabel("episodes")
+    ax.set_ylabel("ma-reward")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    if drawn:
+        ax.legend(loc="best", fontsize=9)
+    fig.tight_layout()
+    return _save_atomic(fig, out_png, dpi)
+
+
+def episode_lengths(positions: np.ndarray) -> np.ndarray:
+    """Steps each trajectory moves before it freezes: ``[T+1, trials, 3] -> [trials]``.
+
+    A rollout keeps an ended episode's last position, so the length is the index of the
+    last step at which the position still changed.
+    """
+    positions = np.asarray(positions)
+    moved = np.any(positions[1:] != positions[:-1], axis=-1)  # [T, trials]
+    t = moved.shape[0]
+    last = t - np.argmax(moved[::-1], axis=0)  # 1 + index of the last move
+    return np.where(moved.any(axis=0), last, 0)
+
+
+def _max_height(scene: Scene) -> float:
+    """Height of the tallest valid obstacle (1 m for an empty scene)."""
+    bh = np.asarray(scene.box_half)[np.asarray(scene.box_valid), 2] * 2
+    ch = np.asarray(scene.cyl_height)[np.asarray(scene.cyl_valid)]
+    heights = np.concatenate([bh, ch])
+    return float(heights.max()) if heights.size and heights.max() > 0 else 1.0
+
+
+def _crop(scene: Scene, xs: tuple[float, float], ys: tuple[float, float]) -> Scene:
+    """``scene`` with only the obstacles that overlap the rectangle ``xs × ys`` valid."""
+    bc, bh = np.asarray(scene.box_center), np.asarray(scene.box_half)
+    box_in = (
+        (bc[:, 0] + bh[:, 0] >= xs[0])
+        & (bc[:, 0] - bh[:, 0] <= xs[1])
+        & (bc[:, 1] + bh[:, 1] >= ys[0])
+        & (bc[:, 1] - bh[:, 1] <= ys[1])
+    )
+    cc, cr = np.asarray(scene.cyl_center), np.asarray(scene.cyl_radius)
+    cyl_in = (
+        (cc[:, 0] + cr >= xs[0])
+        & (cc[:, 0] - cr <= xs[1])
+        & (cc[:, 1] + cr >= ys[0])
+        & (cc[:, 1] - cr <= ys[1])
+    )
+    return scene.replace(
+        box_valid=np.asarray(scene.box_valid) & box_in,
+        cyl_valid=np.asarray(scene.cyl_valid) & cyl_in,
+    )
+
+
+def _view_box(start, targets, positions, lengths, idx, arena_half):
+    """A square ``((x0, x1), (y0, y1))`` around the start, targets and flown paths."""
+    pts = [start[None, :2]]
+    for i in idx:
+        pts += [targets[i, None, :2], positions[: lengths[i] + 1, i, :2]]
+    pts = np.concatenate(pts)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    half = 0.55 * max(float(np.max(hi - lo)), 40.0)
+    mid = 0.5 * (lo + hi)
+    return tuple(
+        (max(mid[k] - half, -arena_half), min(mid[k] + half, arena_half))
+        for k in (0, 1)
+    )
+
+
+def plot_trajectories(
+    scene: Scene,
+    positions: np.ndarray,
+    outcome: np.ndarray,
+    targets: np.ndarray,
+    out_png: str | Path,
+    title: str = "trajectories",
+    *,
+    steps: np.ndarray | None = None,
+    max_trials: int = 30,
+    dpi: int = 120,
+) -> Path:
+    """Plots evaluation trajectories top-down and in 3-D over the scene (paper fig. 8).
+
+    Args:
+      scene: the (shared) scene the trials flew in.
+      positions: ``[T+1, trials, 3]`` positions, frozen after each episode ends.
+      outcome: ``[trials]`` indices into ``evaluation.OUTCOMES``.
+      targets: ``[trials, 3]`` targets.
+      out_png: the PNG path (its directory is created).
+      title: the figure title.
+      steps: ``[trials]`` episode lengths; by default where each position stops changing.
+      max_trials: draw at most the first this many trials.
+      dpi: resolution.
+
+    Returns:
+      The path written.
+    """
+    positions = np.asarray(positions, float)
+    outcome = np.asarray(outcome, int)
+    targets = np.asarray(targets, float)
+    if positions.ndim != 3 or positions.shape[-1] != 3:
+        raise ValueError(f"positions: expected [T+1, trials, 3], got {positions.shape}")
+    trials = positions.shape[1]
+    if outcome.shape != (trials,) or targets.shape != (trials, 3):
+        raise ValueError(
+            f"outcome {outcome.shape} / targets {targets.shape} do not match "
+            f"{trials} trials"
+        )
+    lengths = episode_lengths(positions) if steps is None else np.asarray(steps, int)
+    lengths = np.clip(lengths, 0, positions.shape[0] - 1)
+    idx = list(range(min(trials, max(max_trials, 0))))
+    start = np.asarray(scene.start, float)
+    (x0, x1), (y0, y1) = _view_box(
+        start, targets, positions, lengths, idx, float(scene.arena_half)
+    )
+    vmax = 1.6 * _max_height(scene)  # keep the tallest obstacles mid-grey
+
+    fig = plt.figure(figsize=(15, 6.5))
+    ax_top = fig.add_subplot(1, 2, 1)
+    ax_3d = fig.add_subplot(1, 2, 2, projection="3d")
+    draw_top(ax_top, scene, cmap="Greys", vmax=vmax)
+    # 3-D axes do not clip artists at their limits, so crop the scene to the view.
+    draw_3d(ax_3d, _crop(scene, (x0, x1), (y0, y1)), cmap="Greys", vmax=vmax)
+    # Faint obstacles, and paths drawn over them rather than depth-sorted behind them.
+    for coll in ax_3d.collections:
+        coll.set_alpha(0.18)
+    ax_3d.computed_zorder = False
+    counts = dict.fromkeys(OUTCOMES, 0)
+    for i in idx:
+        name = OUTCOMES[outcome[i]] if 0 <= outcome[i] < len(OUTCOMES) else "timeout"
+        counts[name] += 1
+        colour = OUTCOME_STYLE[name][0]
+        path = positions[: lengths[i] + 1, i]
+        ax_top.plot(path[:, 0], path[:, 1], color=colour, lw=1.2, zorder=3)
+        ax_3d.plot(path[:, 0], path[:, 1], path[:, 2], color=colour, lw=1.4, zorder=5)
+        if name != "success":
+            end = path[-1]
+            ax_top.scatter([end[0]], [end[1]], color=colour, marker="o", s=14, zorder=4)
+    if idx:
+        tg = targets[idx]
+        ax_top.scatter(tg[:, 0], tg[:, 1], c="k", marker="x", s=30, zorder=5)
+        ax_3d.scatter(tg[:, 0], tg[:, 1], tg[:, 2], c="k", marker="x", s=20, zorder=6)
+    ax_top.scatter(
+        [start[0]], [start[1]], c="gold", marker="*", s=220, edgecolors="k", zorder=6
+    )
+    ax_3d.scatter(
+        [start[0]],
+        [start[1]],
+        [start[2]],
+        c="gold",
+        marker="*",
+        s=150,
+        edgecolors="k",
+        zorder=7,
+    )
+    for ax in (ax_top, ax_3d):
+        ax.set_xlim(x0, x1)
+        ax.set_ylim(y0, y1)
+
+    handles = [
+        Line2D(
+            [],
+            [],
+            color=OUTCOME_STYLE[n][0],
+            lw=2,
+            label=f"{OUTCOME_STYLE[n][1]} ({counts[n]})",
+        )
+        for n in OUTCOMES
+    ] + [
+        Line2D(
+            [],
+            [],
+            color="gold",
+            marker="*",
+            ls="",
+            ms=12,
+            markeredgecolor="k",
+            label="start",
+        ),
+        Line2D([], [], color="k", marker="x", ls="", ms=7, label="target"),
+    ]
+    fig.legend(
+        handles=handles,
+        loc="lower center",
+        ncol=len(handles),
+        fontsize=9,
+        frameon=False,
+    )
+    ax_top.set_title(f"top-down ({len(idx)} of {trials} trials)")
+    ax_3d.view_init(elev=30, azim=-60)
+    ax_3d.set_title("3-D view")
+    fig.suptitle(title)
+    fig.tight_layout(rect=(0, 0.05, 1, 1))
+    return _save_atomic(fig, out_png, dpi)

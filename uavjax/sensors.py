@@ -1,0 +1,226 @@
+"""UAV sensors (SPEC §3): 12 range sensors and a forward depth camera, by ray casting.
+
+Sensors are mounted in the heading frame, levelled: *forward* is the horizontal heading,
+*left* is forward turned 90° counter-clockwise seen from above (ENU: +x → +y), *up* is
++z. A direction at yaw ψ (positive = counter-clockwise, towards left) and pitch θ
+(positive = up) is ``cos θ (cos ψ · forward + sin ψ · left) + sin θ · up``.
+
+Range sensors, in this fixed order (``SENSOR_YAW_DEG``, ``SENSOR_PITCH_DEG``):
+
+====== ======= ========= ===========================================
+index  yaw (°) pitch (°)
+====== ======= ========= ===========================================
+0      0       −90       d₁, straight down (``DOWN``)
+1–4    0       −60, −30, +30, +60
+5–11   −90, −60, −30, 0, 30, 60, 90   0   horizontal (``HORIZONTAL``)
+====== ======= ========= ===========================================
+
+Depth camera: pinhole looking along the heading, ``depth_fov_deg`` horizontal field of
+view, square pixels; row 0 is the top of the image and column 0 the left. A pixel holds
+the planar depth (distance along the optical axis), clipped at ``depth_max`` and divided
+by it, so it lies in [0, 1].
+
+Every function is pure and jittable (``cfg`` is static: a frozen, hashable dataclass);
+batch over envs with ``jax.vmap``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from uavjax import raycast
+from uavjax.config import bounded
+from uavjax.scenes import Scene
+
+#: Number of range sensors.
+NUM_RANGE_SENSORS = 12
+#: Yaw of each range sensor relative to the heading (°, positive counter-clockwise).
+SENSOR_YAW_DEG = (0.0, 0.0, 0.0, 0.0, 0.0, -90.0, -60.0, -30.0, 0.0, 30.0, 60.0, 90.0)
+#: Pitch of each range sensor (°, positive up).
+SENSOR_PITCH_DEG = (-90.0, -60.0, -30.0, 30.0, 60.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+#: Index of d₁, the vertical (straight down) distance sensor.
+DOWN = 0
+#: The 7 horizontal sensors, ordered by yaw from −90° (right) to +90° (left).
+HORIZONTAL = slice(5, 12)
+#: Yaw of the horizontal sensors (°), in the order of ``HORIZONTAL``.
+HORIZONTAL_YAW_DEG = SENSOR_YAW_DEG[HORIZONTAL]
+#: Index of the horizontal sensor looking straight ahead.
+FORWARD = 8
+
+
+@dataclasses.dataclass(frozen=True)
+class SensorConfig:
+    """Range sensors, depth camera and their noise (env config key ``sensors``)."""
+
+    range: float = bounded(30.0, 0.0, lo_open=True, doc="range-sensor range (m)")
+    depth_width: int = bounded(48, 1, 1024, doc="depth image width (pixels)")
+    depth_height: int = bounded(48, 1, 1024, doc="depth image height (pixels)")
+    depth_fov_deg: float = bounded(90.0, 1.0, 170.0,
+                                   doc="horizontal field of view (°); square pixels")
+    depth_max: float = bounded(20.0, 0.0, lo_open=True,
+                               doc="depth is clipped here and divided by it (m)")
+    range_noise_std: float = bounded(0.0, 0.0, doc="Gaussian reading noise std (m)")
+    dropout_prob: float = bounded(0.0, 0.0, 1.0,
+                                  doc="chance a reading drops out (reads max range)")
+    max_boxes: int = bounded(16, 1, 65536, doc="broad-phase box capacity per UAV")
+    max_cylinders: int = bounded(16, 1, 65536,
+                                 doc="broad-phase cylinder capacity per UAV")
+    broad_phase: bool = bounded(True, doc="False: brute force over all obstacles")
+
+    @property
+    def depth_ray_range(self) -> float:
+        """Length of the longest camera ray (corner pixel) reaching ``depth_max`` (m)."""
+        return self.depth_max / float(_camera_local(self)[1].min())
+
+
+def _local_directions(yaw_deg, pitch_deg) -> np.ndarray:
+    """Heading-frame unit vectors (forward, left, up) ``[n, 3]`` for angles in degrees."""
+    yaw, pitch = np.deg2rad(yaw_deg), np.deg2rad(pitch_deg)
+    v = np.stack([np.cos(pitch) * np.cos(yaw), np.cos(pitch) * np.sin(yaw),
+                  np.sin(pitch)], -1)
+    # Exact zeros (e.g. straight down is exactly (0, 0, -1)) instead of 6e-17.
+    v[np.abs(v) < 1e-12] = 0.0
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+#: Range-sensor directions in the heading frame (forward, left, up): ``[12, 3]``.
+SENSOR_DIRECTIONS_LOCAL = _local_directions(SENSOR_YAW_DEG, SENSOR_PITCH_DEG)
+
+
+def heading_frame(heading: jax.Array) -> jax.Array:
+    """Rows forward, left, up of the levelled heading frame: ``[..., 3, 3]``.
+
+    ``heading [..., 3]`` need not be unit or horizontal: its horizontal part is
+    normalised (a zero heading falls back to +x rather than NaN).
+    """
+    heading = jnp.asarray(heading, jnp.float32)
+    hx, hy = heading[..., 0], heading[..., 1]
+    n = jnp.hypot(hx, hy)
+    ok = n > 1e-9
+    n = jnp.where(ok, n, 1.0)
+    fx, fy = jnp.where(ok, hx / n, 1.0), jnp.where(ok, hy / n, 0.0)
+    zero, one = jnp.zeros_like(fx), jnp.ones_like(fx)
+    forward = jnp.stack([fx, fy, zero], -1)
+    left = jnp.stack([-fy, fx, zero], -1)
+    up = jnp.stack([zero, zero, one], -1)
+    return jnp.stack([forward, left, up], -2)
+
+
+def _to_world(local: np.ndarray, heading: jax.Array) -> jax.Array:
+    """``local [n, 3]`` heading-frame vectors → world ``[..., n, 3]``."""
+    frame = heading_frame(heading)
+    return jnp.einsum("nk,...kj->...nj", jnp.asarray(local, jnp.float32), frame)
+
+
+def sensor_directions(heading: jax.Array) -> jax.Array:
+    """World unit directions of the 12 range sensors: ``heading [..., 3]`` → ``[..., 12, 3]``.
+
+    Order as in ``SENSOR_YAW_DEG`` / ``SENSOR_PITCH_DEG`` (module doc).
+    """
+    return _to_world(SENSOR_DIRECTIONS_LOCAL, heading)
+
+
+def _camera_local(cfg: SensorConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Pinhole rays in the heading frame ``[H·W, 3]`` (unit) and their forward cosines."""
+    w, h = cfg.depth_width, cfg.depth_height
+    focal = (w / 2) / math.tan(math.radians(cfg.depth_fov_deg) / 2)  # pixels
+    # Pixel centres; column 0 on the left (+left), row 0 at the top (+up).
+    u = -(np.arange(w) + 0.5 - w / 2) / focal
+    v = -(np.arange(h) + 0.5 - h / 2) / focal
+    uu, vv = np.meshgrid(u, v)  # [H, W]
+    rays = np.stack([np.ones_like(uu), uu, vv], -1).reshape(-1, 3)
+    rays /= np.linalg.norm(rays, axis=-1, keepdims=True)
+    return rays, rays[:, 0].copy()
+
+
+def camera_directions(heading: jax.Array, cfg: SensorConfig) -> jax.Array:
+    """Unit ray of every depth pixel: ``heading [..., 3]`` → ``[..., H, W, 3]``.
+
+    Row 0 is the top of the image, column 0 the left; the optical axis is the heading.
+    """
+    local, _ = _camera_local(cfg)
+    dirs = _to_world(local, heading)
+    return dirs.reshape(*dirs.shape[:-2], cfg.depth_height, cfg.depth_width, 3)
+
+
+def _corrupt(reading: jax.Array, max_value: float, cfg: SensorConfig,
+             key: jax.Array | None) -> jax.Array:
+    """Gaussian noise (clipped to [0, max]) and dropouts (read ``max_value``)."""
+    if key is None or (cfg.range_noise_std == 0.0 and cfg.dropout_prob == 0.0):
+        return reading
+    k_noise, k_drop = jax.random.split(key)
+    if cfg.range_noise_std > 0.0:
+        noise = cfg.range_noise_std * jax.random.normal(k_noise, reading.shape)
+        reading = jnp.clip(reading + noise, 0.0, max_value)
+    if cfg.dropout_prob > 0.0:
+        drop = jax.random.bernoulli(k_drop, cfg.dropout_prob, reading.shape)
+        reading = jnp.where(drop, max_value, reading)
+    return reading
+
+
+def range_readings(scene: Scene, position: jax.Array, heading: jax.Array,
+                   cfg: SensorConfig,
+                   key: jax.Array | None = None) -> tuple[jax.Array, jax.Array]:
+    """The 12 range readings and the broad-phase overflow flag.
+
+    Args:
+      scene: one scene.
+      position: ``[3]`` UAV position (m).
+      heading: ``[3]`` horizontal unit heading.
+      cfg: sensor config (static).
+      key: PRNG key for noise / dropout; None (or zero noise in ``cfg``) reads exactly.
+
+    Returns:
+      ``(readings [12], overflow [])``: distances in [0, ``cfg.range``] in the order of
+      ``SENSOR_YAW_DEG`` (index 0 is d₁, straight down), and whether the broad phase
+      dropped an obstacle within range.
+    """
+    dirs = sensor_directions(heading)
+    dist, overflow = raycast.cast_rays_with_overflow(
+        scene, position, dirs, cfg.range, broad_phase=cfg.broad_phase,
+        max_boxes=cfg.max_boxes, max_cylinders=cfg.max_cylinders)
+    return _corrupt(dist, cfg.range, cfg, key), overflow
+
+
+def depth_raster_with_overflow(
+        scene: Scene, position: jax.Array, heading: jax.Array,
+        cfg: SensorConfig,
+        key: jax.Array | None = None) -> tuple[jax.Array, jax.Array]:
+    """Depth image ``[H, W]`` in [0, 1] and the broad-phase overflow flag ``[]``.
+
+    See :func:`depth_raster`.
+    """
+    local, cos = _camera_local(cfg)
+    dirs = _to_world(local, heading)
+    # A corner ray travels depth_max / cos before its planar depth reaches depth_max.
+    dist, overflow = raycast.cast_rays_with_overflow(
+        scene, position, dirs, cfg.depth_ray_range, broad_phase=cfg.broad_phase,
+        max_boxes=cfg.max_boxes, max_cylinders=cfg.max_cylinders)
+    planar = jnp.minimum(dist * jnp.asarray(cos, jnp.float32), cfg.depth_max)
+    planar = _corrupt(planar, cfg.depth_max, cfg, key)
+    return (planar / cfg.depth_max).reshape(cfg.depth_height, cfg.depth_width), overflow
+
+
+def depth_raster(scene: Scene, position: jax.Array, heading: jax.Array,
+                 cfg: SensorConfig,
+                 key: jax.Array | None = None) -> jax.Array:
+    """Forward depth image ``[H, W]`` in [0, 1] (row 0 top, column 0 left).
+
+    Planar depth (along the optical axis = heading) clipped at ``cfg.depth_max`` and
+    divided by it: 1 means nothing within ``depth_max``.
+
+    Args:
+      scene: one scene.
+      position: ``[3]`` camera position (m).
+      heading: ``[3]`` horizontal unit heading.
+      cfg: sensor config (static).
+      key: PRNG key for noise / dropout (same ``range_noise_std`` in metres of depth
+        and ``dropout_prob``; a dropped pixel reads 1); None reads exactly.
+    """
+    depth, _ = depth_raster_with_overflow(scene, position, heading, cfg, key)
+    return depth
