@@ -19,8 +19,11 @@ Methods, all timed in the same run:
 Sweeps: ``batch`` (origins 1 … 65 536 at ``--batch-boxes`` boxes) and ``obstacles``
 (64 … 4096 boxes at a fixed number of origins). Each point: compile time
 (``lower().compile()``), one warm-up call, then ``--repeats`` timed calls taking turns
-between methods (``_common.time_interleaved``), median wall time. Points whose estimated
-call time exceeds ``--max-seconds`` are skipped and listed.
+between methods (``_common.time_interleaved``). Rates use the best (minimum) wall time
+of the repeats, the least disturbed by other processes on a shared machine; medians and
+every repeat are kept in the JSON. In the obstacle sweep a slow method runs on fewer
+origins (its cost per ray does not depend on N); in the batch sweep points whose
+estimated call time exceeds ``--max-seconds`` are skipped and listed.
 
     python benchmarks/bench_raycast.py --quick
     python benchmarks/bench_raycast.py --boxes 64,1024 --batch-origins 1,4096
@@ -261,7 +264,8 @@ def run_point(
             m = min(len(ref), len(dist))
             diff = float(np.max(np.abs(dist[:m] - ref[:m])))
         rays = n_m * rays_per_origin
-        est.record(method, layout, k, rays, t.wall)
+        best = min(t["wall_s"])
+        est.record(method, layout, k, rays, best)
         row = {
             "sweep": sweep,
             "layout": layout,
@@ -271,10 +275,12 @@ def run_point(
             "rays_per_origin": rays_per_origin,
             "rays": rays,
             "method": method,
-            "wall_s": t.wall,
-            "cpu_s": t.cpu,
+            "wall_best_s": best,
+            "wall_median_s": t.wall,
+            "cpu_median_s": t.cpu,
             "wall_all_s": t["wall_s"],
-            "rays_per_s": rays / t.wall,
+            "rays_per_s": rays / best,
+            "rays_per_s_median": rays / t.wall,
             "compile_s": c,
             "overflow_rate": overflow,
             "max_abs_diff_vs_brute_m": diff,
@@ -283,7 +289,8 @@ def run_point(
         print(
             f"{sweep:9s} {layout:7s} K={k:5d} N={n_m:6d} {method:11s} "
             f"{common.fmt_rate(row['rays_per_s']):>7s} rays/s  "
-            f"call {t.wall * 1e3:9.2f} ms  compile {c:5.2f} s  "
+            f"call {best * 1e3:9.2f} ms (median {t.wall * 1e3:9.2f})  "
+            f"compile {c:5.2f} s  "
             f"overflow {overflow:.3f}"
             + (f"  |d-brute| {diff:.1e} m" if diff is not None else ""),
             flush=True,
@@ -407,7 +414,7 @@ def main(argv=None) -> int:
         default=4096,
         help="batch sweep: cap on origins in the depth layout",
     )
-    p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--repeats", type=int, default=7)
     p.add_argument(
         "--json",
         type=Path,

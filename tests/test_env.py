@@ -154,7 +154,7 @@ def test_out_of_range_and_timeout():
     assert bool(s.done) and float(s.metrics["out_of_range"]) == 1.0
     assert float(s.metrics["reward/out_of_range"]) == -12.0
     s = placed(env, s0, (0, 0, 10), (300, 0, 10), scene=wall_scene(env))
-    for i in range(5):
+    for _ in range(5):
         assert not bool(s.truncated)
         s = step(s, jnp.zeros(3))
     assert bool(s.truncated) and not bool(s.done) and int(s.sim.steps) == 5

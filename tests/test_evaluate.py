@@ -5,6 +5,8 @@ import io
 import json
 import struct
 
+import jax
+import numpy as np
 import pytest
 import yaml
 
@@ -213,6 +215,20 @@ def test_bad_arguments(config_only, capsys, argv, words):
     assert words in line
 
 
+@pytest.mark.parametrize(
+    "argv, words",
+    [
+        (["run", "--trials", "many"], "argument --trials: invalid int value: 'many'"),
+        ([], "the following arguments are required: RUN_DIR"),
+        (["run", "--bogus"], "unrecognized arguments: --bogus"),
+    ],
+)
+def test_bad_flags_one_line(capsys, argv, words):
+    code = evaluate.main(argv)
+    assert code == evaluate.EXIT_BAD_INPUT
+    assert words in _one_error_line(capsys.readouterr().err)
+
+
 def test_out_is_a_file(config_only, capsys):
     (config_only.parent / "afile").write_text("x")
     line = _bad(
@@ -238,8 +254,6 @@ def test_damaged_checkpoint(config_only, capsys):
 
 
 def test_episode_lengths_from_frozen_positions():
-    import numpy as np
-
     from uavjax.plots import episode_lengths
 
     pos = np.zeros((6, 3, 3))
@@ -248,11 +262,11 @@ def test_episode_lengths_from_frozen_positions():
     np.testing.assert_array_equal(episode_lengths(pos), [3, 5, 0])
 
 
-def test_plot_trajectories_mixed_outcomes(tmp_path, urban_scene):
-    import numpy as np
-
+def test_plot_trajectories_mixed_outcomes(tmp_path):
     from uavjax.plots import plot_reward_curves, plot_trajectories
+    from uavjax.scenes import make_scene
 
+    urban_scene = make_scene("urban", jax.random.key(0))
     t = 40
     start = np.asarray(urban_scene.start)
     ends = start + np.array(

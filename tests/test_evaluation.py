@@ -1,5 +1,6 @@
 """uavjax.evaluation: the paper's metrics by hand, and rollouts of scripted policies."""
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -48,40 +49,70 @@ def test_summarize_no_success():
     assert m["collision_rate"] == pytest.approx(1 / 3)
 
 
+# Three kinds of trial, told apart by where the target is (the policy sees the bearing
+# in the observation): ahead → fly +x and arrive; behind → dive into the ground; to the
+# side → hover until the time-out. One rollout (one compile) flies all of them.
+AHEAD, BEHIND, SIDE = 0, 1, 2
+OFFSETS = np.array([[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]) * TARGET_AHEAD
+TRIALS = 12
+
+
 @pytest.fixture(scope="module")
-def open_env(tmp_path_factory):
-    """An empty arena (per-episode scenes, no buildings or trees) with the target
-    forced to ``TARGET_AHEAD`` m along +x at the start height."""
+def scripted(tmp_path_factory):
+    """``(env, rollout arrays, kind [TRIALS])`` in an empty arena (per-episode scenes,
+    no buildings or trees), each target ``TARGET_AHEAD`` m from the start at its height.
+    """
     # A ``scene=`` keyword override would clash with make_env's first argument, so the
     # scene changes go in a config file.
     empty = tmp_path_factory.mktemp("scene") / "empty.yaml"
     empty.write_text("scene:\n  grid: {lots_per_side: 0}\n  trees: {count: 0}\n")
-    env = make_env("urban", random_scene=True, config=empty, max_steps=30)
+    base = make_env("urban", random_scene=True, config=empty, max_steps=30)
+    # Sensors mode without the flag: obs[-1] is the signed yaw error / 180°.
+    assert base.obs_size == 20
 
     def reset(key):
-        s = env.reset(key)
-        target = s.sim.dyn.qpos[:3] + jnp.array([TARGET_AHEAD, 0.0, 0.0])
+        s = base.reset(key)
+        kind = jax.random.randint(jax.random.fold_in(key, 7), (), 0, 3)
+        target = s.sim.dyn.qpos[:3] + jnp.asarray(OFFSETS, s.sim.target.dtype)[kind]
         dist = jnp.asarray(TARGET_AHEAD, s.sim.init_distance.dtype)
         sim = s.sim.replace(target=target, init_distance=dist)
-        return s.replace(
-            sim=sim, info={**s.info, "target": target, "init_distance": dist}
+        # Recompute the observation's yaw error for the moved target (heading is +x).
+        to = target - s.sim.dyn.qpos[:3]
+        yaw = jnp.degrees(jnp.arctan2(to[1], to[0])) / 180.0
+        obs = s.obs.at[-1].set(yaw)
+        info = {**s.info, "target": target, "init_distance": dist}
+        return s.replace(sim=sim, obs=obs, info=info)
+
+    def act(params, obs):
+        yaw = jnp.abs(obs[-1])
+        ahead, behind = yaw < 0.25, yaw > 0.75
+        return jnp.where(
+            ahead,
+            jnp.array([1.0, 0.0, 0.0]),
+            jnp.where(behind, jnp.array([0.0, 0.0, -1.0]), jnp.zeros(3)),
         )
 
-    return env._replace(reset=reset)
+    env = base._replace(reset=reset)
+    roll = rollout(env, act, None, trials=TRIALS, seed=0)
+    offset = roll["target"] - roll["positions"][0]
+    kind = np.argmin(np.linalg.norm(offset[:, None] - OFFSETS[None], axis=-1), axis=1)
+    assert set(kind.tolist()) == {AHEAD, BEHIND, SIDE}  # the seed draws every kind
+    return env, roll, kind
 
 
-def _constant_policy(action):
-    a = jnp.asarray(action, jnp.float32)
-    return lambda params, obs: a
+def test_rollout_empty_scene_shapes(scripted):
+    env, roll, _ = scripted
+    assert not bool(jnp.any(env.scene.box_valid))
+    assert not bool(jnp.any(env.scene.cyl_valid))
+    assert roll["positions"].shape == (env.config.max_steps + 1, TRIALS, 3)
+    assert roll["outcome"].shape == roll["steps"].shape == (TRIALS,)
+    np.testing.assert_allclose(roll["distance"], TARGET_AHEAD, rtol=1e-6)
+    assert np.all(np.isfinite(roll["episode_return"]))
 
 
-def test_rollout_scripted_arrival(open_env):
-    env = open_env
-    assert not bool(jnp.any(env.scene.box_valid)) and not bool(
-        jnp.any(env.scene.cyl_valid)
-    )
-    trials = 3
-    roll = rollout(env, _constant_policy([1.0, 0.0, 0.0]), None, trials=trials, seed=0)
+def test_rollout_scripted_arrival(scripted):
+    env, roll, kind = scripted
+    ok = kind == AHEAD
     # Closed form, an ideally tracking servo: the command after step k is k m/s (accel_max
     # 1 m/s per step, below v_max 10), so x_k = 0.5 · (1 + … + k) = k (k + 1) / 4 m;
     # arrival once within arrival_radius of the target.
@@ -89,12 +120,10 @@ def test_rollout_scripted_arrival(open_env):
     x = np.cumsum(dt * np.arange(1, 31))
     expected = int(np.argmax(x >= TARGET_AHEAD - radius)) + 1
     assert expected == 6
-    np.testing.assert_array_equal(roll["outcome"], [OUTCOMES.index("success")] * trials)
-    assert np.all(np.abs(roll["steps"] - expected) <= 1), roll["steps"]
-    np.testing.assert_allclose(roll["distance"], TARGET_AHEAD, rtol=1e-6)
-    pos = roll["positions"]
-    assert pos.shape == (env.config.max_steps + 1, trials, 3)
-    n = int(roll["steps"][0])
+    assert np.all(roll["outcome"][ok] == OUTCOMES.index("success"))
+    assert np.all(np.abs(roll["steps"][ok] - expected) <= 1), roll["steps"][ok]
+    pos = roll["positions"][:, ok]
+    n = int(roll["steps"][ok][0])
     # Flew along +x at constant height, then froze where the episode ended.
     assert np.all(np.diff(pos[: n + 1, :, 0], axis=0) > 0)
     flown = pos[: n + 1, :, 1:]
@@ -102,28 +131,37 @@ def test_rollout_scripted_arrival(open_env):
         flown, np.broadcast_to(pos[:1, :, 1:], flown.shape), atol=1e-3
     )
     np.testing.assert_array_equal(pos[n:], np.broadcast_to(pos[n], pos[n:].shape))
-    assert np.linalg.norm(pos[n, 0] - roll["target"][0]) < radius
-    assert np.all(np.isfinite(roll["episode_return"]))
+    assert np.linalg.norm(pos[n, 0] - roll["target"][ok][0]) < radius
 
 
-def test_rollout_dive_is_a_collision(open_env):
-    env = open_env
-    roll = rollout(env, _constant_policy([0.0, 0.0, -1.0]), None, trials=2, seed=1)
-    np.testing.assert_array_equal(roll["outcome"], [OUTCOMES.index("collision")] * 2)
+def test_rollout_dive_is_a_collision(scripted):
+    _, roll, kind = scripted
+    dive = kind == BEHIND
+    assert np.all(roll["outcome"][dive] == OUTCOMES.index("collision"))
     # From 10 m at up to 3 m/s down: the sphere (radius 0.5 m) touches the ground after
     # 0.5 + 1 + 1.5 + 1.5 · (k − 3) ≥ 9.5 m, i.e. around step 8.
-    assert np.all(np.abs(roll["steps"] - 8) <= 1), roll["steps"]
-    n = int(roll["steps"][0])
-    z = roll["positions"][:, 0, 2]
+    assert np.all(np.abs(roll["steps"][dive] - 8) <= 1), roll["steps"][dive]
+    n = int(roll["steps"][dive][0])
+    z = roll["positions"][:, dive][:, 0, 2]
     assert np.all(np.diff(z[: n + 1]) < 0)
     assert z[n] < 1.0 and np.all(z[n:] == z[n])
+
+
+def test_rollout_hover_times_out(scripted):
+    env, roll, kind = scripted
+    side = kind == SIDE
+    assert np.all(roll["outcome"][side] == OUTCOMES.index("timeout"))
+    assert np.all(roll["steps"][side] == env.config.max_steps)
+    pos = roll["positions"][:, side]
+    np.testing.assert_allclose(pos[-1], pos[0], atol=1e-3)
+
+
+def test_rollout_summary(scripted):
+    _, roll, kind = scripted
     m = summarize(roll["outcome"], roll["steps"], roll["distance"])
-    assert m["collision_rate"] == 1.0 and m["weighted_ass"] is None
-
-
-def test_rollout_hover_times_out(open_env):
-    env = open_env
-    roll = rollout(env, _constant_policy([0.0, 0.0, 0.0]), None, trials=2, seed=2)
-    np.testing.assert_array_equal(roll["outcome"], [OUTCOMES.index("timeout")] * 2)
-    np.testing.assert_array_equal(roll["steps"], [env.config.max_steps] * 2)
-    np.testing.assert_allclose(roll["positions"][-1], roll["positions"][0], atol=1e-3)
+    assert m["sr"] == pytest.approx(np.mean(kind == AHEAD))
+    assert m["collision_rate"] == pytest.approx(np.mean(kind == BEHIND))
+    assert m["timeout_rate"] == pytest.approx(np.mean(kind == SIDE))
+    assert m["out_of_range_rate"] == 0.0
+    # All successes fly the same distance: weighted ASS is their mean step count.
+    assert m["weighted_ass"] == pytest.approx(np.mean(roll["steps"][kind == AHEAD]))

@@ -26,10 +26,9 @@ import jax.numpy as jnp
 from uavjax.config import bounded
 from uavjax.raycast import cast_rays
 from uavjax.scenes import Scene
+from uavjax.sensors import HORIZONTAL, sensor_directions
 
 AVOIDANCE_SOURCES = ("none", "expert", "classifier")
-#: Yaw of the 7 horizontal sensors relative to the heading (deg, counter-clockwise).
-HORIZONTAL_YAW_DEG = (-90.0, -60.0, -30.0, 0.0, 30.0, 60.0, 90.0)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,13 +58,6 @@ def signed_angle_deg(heading: jax.Array, vec: jax.Array) -> jax.Array:
     return jnp.degrees(jnp.arctan2(cross, dot))
 
 
-def horizontal_dirs(heading: jax.Array) -> jax.Array:
-    """World directions ``[7, 3]`` of the horizontal sensors for ``heading [3]``."""
-    yaw = jnp.radians(jnp.asarray(HORIZONTAL_YAW_DEG)) + jnp.arctan2(heading[1],
-                                                                      heading[0])
-    return jnp.stack([jnp.cos(yaw), jnp.sin(yaw), jnp.zeros_like(yaw)], -1)
-
-
 def select_secondary(position: jax.Array, heading: jax.Array, target: jax.Array,
                      horizontal: jax.Array, cfg: AvoidanceConfig
                      ) -> tuple[jax.Array, jax.Array]:
@@ -73,7 +65,7 @@ def select_secondary(position: jax.Array, heading: jax.Array, target: jax.Array,
 
     Returns ``(point [3], exists [])``; ``exists`` is False when no sensor is free.
     """
-    dirs = horizontal_dirs(heading)
+    dirs = sensor_directions(heading)[HORIZONTAL]
     to_target = target - position
     angle = jnp.abs(jax.vmap(signed_angle_deg, (0, None))(dirs, to_target))
     free = horizontal > cfg.beta_sec

@@ -283,8 +283,16 @@ def evaluate_run(
     }
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line error (no usage block) and exit code 2."""
+
+    def error(self, message: str):
+        self.exit(EXIT_BAD_INPUT, f"error: {message} (see --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    """The CLI's argument parser."""
+    p = _Parser(
         prog="python -m uavjax.evaluate",
         description=__doc__.split("\n\n")[0],
     )
@@ -297,7 +305,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """CLI entry point; returns the exit code (0, or 2 for bad input)."""
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as e:  # --help (0) or a bad flag (2, one line already printed)
+        return int(e.code or 0)
     try:
         r = evaluate_run(args.run_dir, args.trials, args.seed, args.out)
     except RunError as e:

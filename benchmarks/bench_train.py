@@ -1,0 +1,262 @@
+"""Training throughput: env steps/s and gradient updates/s of ``Trainer.chunk``.
+
+For every number of envs N and updates per iteration U it builds the trainer of
+``uavjax.training`` with ``train.warmup_steps=0`` (updates run from the first iteration),
+``train.updates_per_iter=U`` and a replay buffer sized to hold every transition of the
+run, compiles ``trainer.chunk`` (``lower().compile()``, reported apart), runs one
+warm-up chunk, then times ``--repeats`` chunks (median). One chunk is C iterations, each
+N env steps (auto-reset on, exploration noise on the actor's actions), N replay writes
+and U TD3/DDPG updates at the agent's batch size (256); so env steps/s = N·C / t and
+updates/s = U·C / t. Beside the grid, a single jitted ``agent.update`` on a random
+batch of 256 (the paper's networks) is timed for reference, and for U > 0 the cost of
+one update inside the chunk is derived as (t(U) − t(0)) / (U·C).
+
+    python benchmarks/bench_train.py --quick
+    python benchmarks/bench_train.py --envs 1,64,1024 --updates 0,1,8
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _common as common  # noqa: E402
+
+from uavjax.agents import make_agent  # noqa: E402
+from uavjax.env import build_env  # noqa: E402
+from uavjax.replay import Transition  # noqa: E402
+from uavjax.training import make_trainer, run_config  # noqa: E402
+
+
+def reference_update(cfg, obs_size: int, action_size: int, repeats: int) -> dict:
+    """One jitted ``agent.update`` on a random batch, threading the agent state."""
+    agent = make_agent(cfg.agent, obs_size, action_size)
+    b = cfg.agent.batch_size
+    keys = jax.random.split(jax.random.key(0), 6)
+    batch = Transition(
+        obs=jax.random.normal(keys[0], (b, obs_size)),
+        action=jax.random.uniform(keys[1], (b, action_size), minval=-1.0, maxval=1.0),
+        reward=jax.random.normal(keys[2], (b,)),
+        next_obs=jax.random.normal(keys[3], (b, obs_size)),
+        done=(jax.random.uniform(keys[4], (b,)) < 0.05).astype(jnp.float32),
+    )
+    state = jax.jit(agent.init)(keys[5])
+    fn, compile_s = common.compile_timed(agent.update, state, batch, keys[5])
+    reps = 20  # calls per timed repeat: one update is ~ms, dispatch is ~µs
+
+    def call(s):
+        for _ in range(reps):
+            s, _ = fn(s, batch, keys[5])
+        return s
+
+    timing, _ = common.time_calls(call, state, warmup=1, repeats=repeats)
+    per_update = timing.wall / reps
+    return {
+        "algo": cfg.agent.algo,
+        "batch_size": b,
+        "obs_size": obs_size,
+        "actor_hidden": list(cfg.agent.actor_hidden),
+        "critic_hidden": list(cfg.agent.critic_hidden),
+        "num_critics": cfg.agent.num_critics,
+        "update_s": per_update,
+        "updates_per_s": 1.0 / per_update,
+        "samples_per_s": b / per_update,
+        "compile_s": compile_s,
+        "times": timing,
+        "calls_per_repeat": reps,
+    }
+
+
+def bench_point(args, n: int, u: int, chunk_iters: int) -> dict[str, Any]:
+    """Compiles and times ``trainer.chunk`` for ``n`` envs and ``u`` updates/iter."""
+    total = n * chunk_iters * (2 + args.repeats)
+    capacity = max(total, args.min_buffer)
+    cfg = run_config(
+        scene=args.scene,
+        algo=args.algo,
+        obs=args.obs,
+        num_envs=n,
+        overrides=[
+            f"train.updates_per_iter={u}",
+            "train.warmup_steps=0",
+            f"train.buffer_capacity={capacity}",
+            f"train.chunk_iters={chunk_iters}",
+        ],
+    )
+    trainer = make_trainer(cfg, env=build_env(cfg.env))
+    ts = jax.jit(trainer.init)(jax.random.key(0))
+    chunk, compile_s = common.compile_timed(trainer.chunk, ts)
+    learned = []
+
+    def call(ts):
+        ts, stats = chunk(ts)
+        learned.append(stats["learning"])
+        return ts
+
+    timing, ts = common.time_calls(call, ts, warmup=1, repeats=args.repeats)
+    learning = float(jnp.mean(jnp.stack(learned).astype(float)))
+    steps = n * chunk_iters
+    return {
+        "num_envs": n,
+        "updates_per_iter": u,
+        "chunk_iters": chunk_iters,
+        "buffer_capacity": capacity,
+        "obs_size": trainer.obs_size,
+        "env_steps_per_s": steps / timing.wall,
+        "updates_per_s": u * chunk_iters / timing.wall,
+        "chunk_s": timing.wall,
+        "iteration_s": timing.wall / chunk_iters,
+        "compile_s": compile_s,
+        "times": timing,
+        "share_of_iterations_learning": learning,
+        "env_steps_done": int(ts.env_steps),
+        "load_average": list(os.getloadavg()),
+    }
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--quick", action="store_true", help="small grid (development)")
+    p.add_argument(
+        "--envs",
+        type=common.int_list,
+        default=None,
+        help="numbers of envs (default 1,16,64,256,1024,4096; --quick 1,64)",
+    )
+    p.add_argument(
+        "--updates",
+        type=common.int_list,
+        default=None,
+        help="updates per iteration (default 0,1,4,8,16; --quick 0,8)",
+    )
+    p.add_argument("--algo", default="td3", choices=("td3", "ddpg"))
+    p.add_argument("--scene", default="urban")
+    p.add_argument("--obs", default="sensors", choices=("sensors", "depth"))
+    p.add_argument(
+        "--chunk-iters",
+        type=int,
+        default=None,
+        help="iterations per chunk (default 10; --quick 4)",
+    )
+    p.add_argument("--repeats", type=int, default=3, help="timed chunks (≥3)")
+    p.add_argument(
+        "--min-buffer",
+        type=int,
+        default=10_000,
+        help="smallest replay capacity (it is at least every transition of a point)",
+    )
+    p.add_argument(
+        "--max-seconds",
+        type=float,
+        default=None,
+        help="skip points estimated to take longer than this to time "
+        "(default 90; --quick 20)",
+    )
+    p.add_argument(
+        "--json", default=None, help="default benchmarks/results/train_<device>.json"
+    )
+    args = p.parse_args(argv)
+    if args.envs is None:
+        args.envs = [1, 64] if args.quick else [1, 16, 64, 256, 1024, 4096]
+    if args.updates is None:
+        args.updates = [0, 8] if args.quick else [0, 1, 4, 8, 16]
+    if args.chunk_iters is None:
+        args.chunk_iters = 4 if args.quick else 10
+    if args.max_seconds is None:
+        args.max_seconds = 20.0 if args.quick else 90.0
+    if args.repeats < 3:
+        p.error("--repeats: at least 3")
+    return args
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    info = common.print_environment("bench_train: training env steps/s and updates/s")
+    base = run_config(scene=args.scene, algo=args.algo, obs=args.obs)
+    env = build_env(base.env)
+    ref = reference_update(base, env.obs_size, env.action_size, args.repeats)
+    print(
+        f"# reference: one jitted {ref['algo']} update, batch {ref['batch_size']}, "
+        f"obs {ref['obs_size']}, actor {ref['actor_hidden']}, {ref['num_critics']} x "
+        f"critic {ref['critic_hidden']}: {1e3 * ref['update_s']:.2f} ms "
+        f"({ref['updates_per_s']:.0f} updates/s, "
+        f"{common.fmt_rate(ref['samples_per_s'])} samples/s), compile "
+        f"{ref['compile_s']:.1f} s"
+    )
+    c = args.chunk_iters
+    print(
+        f"# {args.scene}/{args.obs}, {args.algo}, warmup_steps=0, C={c} iterations per "
+        f"chunk, median of {args.repeats} chunks after 1 warm-up; points estimated > "
+        f"{args.max_seconds:.0f} s skipped"
+    )
+    print(
+        f"{'N':>5} {'U':>3} {'env steps/s':>12} {'updates/s':>10} {'chunk s':>8} "
+        f"{'ms/update':>10} {'compile':>8}"
+    )
+    rows, skipped = [], []
+    for n in sorted(args.envs):
+        t0 = None  # iteration time without updates at this N
+        for u in sorted(args.updates):
+            if t0 is not None:
+                env_iter = t0
+            else:  # scaled from a smaller N: per-env cost only falls with N
+                env_rows = [r for r in rows if r["updates_per_iter"] == 0]
+                env_iter = (
+                    env_rows[-1]["iteration_s"] * n / env_rows[-1]["num_envs"]
+                    if env_rows
+                    else 0.0
+                )
+            est_iter = env_iter + u * ref["update_s"]
+            estimate = est_iter * c * (1 + args.repeats)
+            if estimate > args.max_seconds:
+                why = (
+                    f"estimated {estimate:.0f} s to time > --max-seconds "
+                    f"{args.max_seconds:.0f}"
+                )
+                skipped.append({"num_envs": n, "updates_per_iter": u, "reason": why})
+                print(f"{n:>5} {u:>3} skipped: {why}")
+                continue
+            r = bench_point(args, n, u, c)
+            if u == 0:
+                t0 = r["iteration_s"]
+            if u > 0 and t0 is not None:
+                r["update_in_chunk_s"] = (r["iteration_s"] - t0) / u
+            rows.append(r)
+            per_update = r.get("update_in_chunk_s")
+            pu = "" if per_update is None else f"{1e3 * per_update:.2f}"
+            print(
+                f"{n:>5} {u:>3} {common.fmt_rate(r['env_steps_per_s']):>12} "
+                f"{r['updates_per_s']:>10.1f} {r['chunk_s']:>8.2f} {pu:>10} "
+                f"{r['compile_s']:>7.1f}s",
+                flush=True,
+            )
+
+    path = Path(args.json) if args.json else common.default_json_path("train")
+    payload = {
+        "benchmark": "train",
+        "environment": info,
+        "scene": args.scene,
+        "obs": args.obs,
+        "algo": args.algo,
+        "reference_update": ref,
+        "rows": rows,
+        "skipped": skipped,
+    }
+    common.write_json(path, payload)
+    print(f"# wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    start = time.perf_counter()
+    code = main()
+    print(f"# total {time.perf_counter() - start:.0f} s")
+    raise SystemExit(code)
