@@ -102,7 +102,21 @@ def compile_timed(fn: Callable, *args: Any) -> tuple[Any, float]:
 
 
 class Timing(dict):
-    """Times of the repeats: ``wall_s``/``cpu_s`` lists and their medians."""
+    """Times of the repeats: ``wall_s``/``cpu_s`` lists, their medians and minima.
+
+    The median is the reported figure; the minimum is the least disturbed repeat, a
+    useful second figure on a machine shared with other work.
+    """
+
+    @classmethod
+    def of(cls, walls: Sequence[float], cpus: Sequence[float]) -> Timing:
+        return cls(
+            wall_s=list(walls),
+            cpu_s=list(cpus),
+            wall_median_s=statistics.median(walls),
+            cpu_median_s=statistics.median(cpus),
+            wall_min_s=min(walls),
+        )
 
     @property
     def wall(self) -> float:
@@ -111,6 +125,10 @@ class Timing(dict):
     @property
     def cpu(self) -> float:
         return self["cpu_median_s"]
+
+    @property
+    def best(self) -> float:
+        return self["wall_min_s"]
 
 
 def time_calls(
@@ -129,12 +147,7 @@ def time_calls(
         carry = jax.block_until_ready(call(carry))
         walls.append(time.perf_counter() - w0)
         cpus.append(time.process_time() - c0)
-    return Timing(
-        wall_s=walls,
-        cpu_s=cpus,
-        wall_median_s=statistics.median(walls),
-        cpu_median_s=statistics.median(cpus),
-    ), carry
+    return Timing.of(walls, cpus), carry
 
 
 def time_interleaved(
@@ -160,15 +173,7 @@ def time_interleaved(
             carries[i] = jax.block_until_ready(call(carries[i]))
             walls[i].append(time.perf_counter() - w0)
             cpus[i].append(time.process_time() - c0)
-    timings = [
-        Timing(
-            wall_s=w,
-            cpu_s=c,
-            wall_median_s=statistics.median(w),
-            cpu_median_s=statistics.median(c),
-        )
-        for w, c in zip(walls, cpus, strict=True)
-    ]
+    timings = [Timing.of(w, c) for w, c in zip(walls, cpus, strict=True)]
     return timings, carries
 
 

@@ -148,14 +148,33 @@ def bench_point(env, dyn, n: int, k: int, args, seed: int = 0) -> dict[str, Any]
 # --------------------------------------------------------------------------- breakdown
 
 
-def _time_piece(fn, fn_args, repeats: int) -> tuple[common.Timing, float, Any]:
-    """Compiles ``fn`` for ``fn_args`` and times calls on the same inputs."""
-    compiled, compile_s = common.compile_timed(fn, *fn_args)
-    out = jax.block_until_ready(compiled(*fn_args))
-    timing, _ = common.time_calls(
-        lambda c: (c[0], compiled(*c[0])), (fn_args, None), warmup=0, repeats=repeats
+def _time_all(
+    entries: list[tuple[Any, tuple]], repeats: int
+) -> list[tuple[common.Timing, float, Any]]:
+    """Compiles every ``(fn, args)`` first, then times them taking turns (fair under a
+    changing load). Returns (timing, compile seconds, output) per entry."""
+    compiled = []
+    for fn, fn_args in entries:
+        if isinstance(fn, jax.stages.Compiled):
+            c, compile_s = fn, float("nan")
+        else:
+            c, compile_s = common.compile_timed(fn, *fn_args)
+        compiled.append((c, compile_s, jax.block_until_ready(c(*fn_args))))
+
+    def caller(c):
+        def call(fn_args):
+            jax.block_until_ready(c(*fn_args))
+            return fn_args
+
+        return call
+
+    timings, _ = common.time_interleaved(
+        [caller(c) for c, _, _ in compiled],
+        [fn_args for _, fn_args in entries],
+        warmup=0,
+        repeats=repeats,
     )
-    return timing, compile_s, out
+    return [(t, cs, out) for t, (_, cs, out) in zip(timings, compiled, strict=True)]
 
 
 def steady_state(env, n: int, steps: int = 8):
@@ -167,7 +186,7 @@ def steady_state(env, n: int, steps: int = 8):
     return state
 
 
-def pieces(env, dyn, n: int, args) -> list[dict[str, Any]]:
+def pieces(env, dyn, state, args) -> list[dict[str, Any]]:
     """Each piece of one env step, ``vmap``-ed and jitted on its own, at ``n`` envs.
 
     The scene and configs are closed over (constants, as inside the env); only per-env
@@ -176,8 +195,8 @@ def pieces(env, dyn, n: int, args) -> list[dict[str, Any]]:
     cfg = env.config
     sc, ac = cfg.sensors, cfg.avoidance
     scene = env.scene
-    state = steady_state(env, n)
     sim = state.sim
+    n = sim.steps.shape[0]
     action = jax.random.uniform(jax.random.key(2), (n, 3), minval=-1.0, maxval=1.0)
     keys = jax.random.split(jax.random.key(3), n)
     p0 = position(sim.dyn)
@@ -275,9 +294,9 @@ def pieces(env, dyn, n: int, args) -> list[dict[str, Any]]:
                 (p0, heading, keys),
             ),
         )
+    results = _time_all([(fn, fn_args) for _, _, fn, fn_args in table], args.repeats)
     rows = []
-    for name, what, fn, fn_args in table:
-        timing, compile_s, _ = _time_piece(fn, fn_args, args.repeats)
+    for (name, what, _, _), (timing, compile_s, _) in zip(table, results, strict=True):
         rows.append(
             {
                 "piece": name.strip(),
@@ -285,6 +304,7 @@ def pieces(env, dyn, n: int, args) -> list[dict[str, Any]]:
                 "what": what,
                 "num_envs": n,
                 "wall_s": timing.wall,
+                "best_s": timing.best,
                 "cpu_s": timing.cpu,
                 "times": timing,
                 "compile_s": compile_s,
@@ -346,35 +366,40 @@ ABLATIONS = (
 )
 
 
-def ablations(scene: str, n: int, args) -> list[dict[str, Any]]:
-    """The whole auto-reset env step at ``n`` envs with pieces stubbed out, in context.
+def ablations(scene: str, state, args) -> list[dict[str, Any]]:
+    """The whole env step with pieces stubbed out, measured in context.
 
     Unlike :func:`pieces`, each piece is measured inside the step as XLA fuses it, by
     the time it saves when removed. Every variant steps from the same steady-state
-    batch, in which some env finishes, so the reset branch runs.
+    batch ``state`` (in which some env finishes, so the reset branch runs), with and
+    without auto-reset; all variants are compiled first and timed taking turns.
     """
-    rows = []
-    for names, what in ABLATIONS:
+    n = state.sim.steps.shape[0]
+    action = jax.random.uniform(jax.random.key(2), (n, 3), minval=-1.0, maxval=1.0)
+    entries = []
+    for names, _ in ABLATIONS:
         with _stubbed(names):
             env = make_env(scene, obs="sensors", dynamics="point_mass")
-            state = steady_state(env, n)
-            benv = batch_env(env, n, auto_reset=True)
-            plain = batch_env(env, n, auto_reset=False)
-            action = jax.random.uniform(
-                jax.random.key(2), (n, 3), minval=-1.0, maxval=1.0
-            )
-            t_auto, c_auto, out = _time_piece(benv.step, (state, action), args.repeats)
-            t_plain, _, _ = _time_piece(plain.step, (state, action), args.repeats)
+            # Traced, so stubbed, only while lowering: compile inside the context.
+            auto = jax.jit(batch_env(env, n).step).lower(state, action).compile()
+            plain = jax.jit(batch_env(env, n, auto_reset=False).step)
+            plain = plain.lower(state, action).compile()
+        entries += [(auto, (state, action)), (plain, (state, action))]
+    results = _time_all(entries, args.repeats)
+    rows = []
+    for k, (names, what) in enumerate(ABLATIONS):
+        (t_auto, _, out), (t_plain, _, _) = results[2 * k], results[2 * k + 1]
         rows.append(
             {
                 "removed": list(names),
                 "what": what,
                 "num_envs": n,
                 "step_s": t_auto.wall,
+                "step_best_s": t_auto.best,
                 "step_no_reset_s": t_plain.wall,
+                "step_no_reset_best_s": t_plain.best,
                 "step_times": t_auto,
                 "step_no_reset_times": t_plain,
-                "compile_s": c_auto,
                 "finished_in_step": int(jnp.sum(out.done | out.truncated)),
             }
         )
@@ -543,7 +568,8 @@ def main(argv=None) -> int:
             "step, each vmapped and jitted alone (median wall ms)"
         )
         print(f"{'piece':26} {'ms':>8} {'x bare':>7}  what")
-        piece_rows = pieces(env, dyn, n, args)
+        state = steady_state(env, n)
+        piece_rows = pieces(env, dyn, state, args)
         for r in piece_rows:
             name = ("  " if r["sub"] else "") + r["piece"]
             print(
@@ -559,7 +585,7 @@ def main(argv=None) -> int:
             f"{'removed':42} {'step':>8} {'x bare':>7} {'saves':>8} {'share':>6} "
             f"{'no reset':>9} {'finished':>8}"
         )
-        ablation_rows = ablations(args.scene, n, args)
+        ablation_rows = ablations(args.scene, state, args)
         for r in ablation_rows:
             name = " + ".join(r["removed"]) or "nothing (full step)"
             print(

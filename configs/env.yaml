@@ -5,6 +5,7 @@ max_steps: 600            # time-out (truncation, not terminal)
 arrival_radius: 10.0      # arrival within this distance of the target (m)
 uav_radius: 0.5           # the UAV is a sphere of this radius for collisions (m)
 random_scene: false       # true: a fresh scene (from the same preset) every episode
+obs_target_height: false # beyond the paper: append Δz / ceiling to ζ (21 values)
 sensors:
   range: 30.0             # range sensors read at most this (m)
   depth_width: 48

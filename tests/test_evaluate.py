@@ -104,6 +104,40 @@ def test_markdown_and_summary(evaluated):
     assert "TD3 (distance sensor) on urban" in lines[-2] and "SR " in lines[-2]
 
 
+@pytest.mark.slow
+def test_failure_while_writing_leaves_nothing(trained_run, tmp_path, monkeypatch):
+    import uavjax.evaluation
+    import uavjax.plots
+
+    def boom(*args, **kwargs):
+        raise RuntimeError("disk full")
+
+    def fake_policy_eval(env, act, params, trials, seed):  # skip the rollout's compile
+        roll = {
+            "positions": np.zeros((3, trials, 3)),
+            "outcome": np.zeros(trials, int),
+            "steps": np.ones(trials, int),
+            "distance": np.ones(trials),
+            "target": np.ones((trials, 3)),
+            "episode_return": np.zeros(trials),
+        }
+        m = uavjax.evaluation.summarize(
+            roll["outcome"], roll["steps"], roll["distance"]
+        )
+        return {**m, "mean_return": 0.0}, roll
+
+    monkeypatch.setattr(uavjax.evaluation, "evaluate_policy", fake_policy_eval)
+    monkeypatch.setattr(uavjax.plots, "plot_trajectories", boom)
+    before = _files(trained_run)
+    out = tmp_path / "fresh"
+    with pytest.raises(RuntimeError, match="disk full"):
+        evaluate.evaluate_run(trained_run, trials=2, out=out)
+    assert not out.exists()
+    with pytest.raises(RuntimeError, match="disk full"):
+        evaluate.evaluate_run(trained_run, trials=2)  # into the run dir itself
+    assert _files(trained_run) == before
+
+
 def test_model_labels():
     assert evaluate.model_label("td3", "sensors", "none") == "TD3 (distance sensor)"
     assert evaluate.model_label("ddpg", "depth", "none") == "DDPG (depth)"
@@ -207,7 +241,7 @@ def test_empty_checkpoint_dir(config_only, capsys):
     [
         (["--trials", "0"], "--trials: must be an integer >= 1"),
         (["--trials", "-5"], "--trials"),
-        (["--seed", "-1"], "--seed: must be >= 0"),
+        (["--seed", "-1"], "--seed: must be an integer >= 0"),
     ],
 )
 def test_bad_arguments(config_only, capsys, argv, words):

@@ -17,6 +17,10 @@ Observations (SPEC §4), with φ = [heading (3), velocity / v_max (3)] and
   raster is always in ``info["depth"]``;
 * with an avoidance source other than none, the flag f is appended (21 / 50 values).
 
+Beyond the paper, ``obs_target_height: true`` appends Δz / ceiling to ζ: the paper's
+observation says nothing about the target's height, so with a 10 m arrival radius and
+targets 5–40 m high a memoryless policy cannot know whether to climb or descend.
+
 Episodes end (``done``) on arrival within ``arrival_radius``, collision or leaving the
 arena; ``truncated`` marks the time-out after ``max_steps`` (not a terminal state).
 """
@@ -70,6 +74,8 @@ class EnvConfig:
     arrival_radius: float = bounded(10.0, 0.0, lo_open=True, doc="(m)")
     uav_radius: float = bounded(0.5, 0.0, doc="collision sphere radius (m)")
     random_scene: bool = bounded(False, doc="draw a fresh scene every episode")
+    obs_target_height: bool = bounded(
+        False, doc="beyond the paper: append Δz / ceiling (target minus UAV altitude)")
     scene: SceneConfig = dataclasses.field(default_factory=SceneConfig)
     sensors: SensorConfig = dataclasses.field(default_factory=SensorConfig)
     dynamics: DynamicsConfig = dataclasses.field(default_factory=DynamicsConfig)
@@ -158,7 +164,8 @@ def make_env(scene: str | Path = "urban", obs: str | None = None,
              dynamics: str | None = None,
              avoidance: str | Classifier | None = None, *,
              encoder: Encoder | None = None, config: str | Path | None = None,
-             scene_key: jax.Array | None = None, **overrides: Any) -> Env:
+             scene_key: jax.Array | None = None,
+             overrides: Mapping[str, Any] | None = None, **fields: Any) -> Env:
     """Builds the env (SPEC §2–§6).
 
     Args:
@@ -169,9 +176,12 @@ def make_env(scene: str | Path = "urban", obs: str | None = None,
       encoder: depth encoder ``[H, W] -> [40]`` for the 49-value depth observation.
       config: a YAML file merged over the preset.
       scene_key: PRNG key of the shared scene (default ``key(0)``).
-      **overrides: nested config overrides, e.g. ``rewards={"kind": "progress"}``.
+      overrides: a nested mapping merged over the config, e.g.
+        ``{"scene": {"trees": {"count": 0}}}`` (the only way to reach ``scene``).
+      **fields: top-level config fields, e.g. ``max_steps=100`` or
+        ``rewards={"kind": "progress"}``.
     """
-    over: dict[str, Any] = dict(overrides)
+    over: dict[str, Any] = config_lib.merge(dict(overrides or {}), fields)
     if obs is not None:
         over["obs"] = obs
     if dynamics is not None:
@@ -208,6 +218,7 @@ def build_env(cfg: EnvConfig, *, classifier: Classifier | None = None,
         feature_size = 1 + (40 if encoder is not None else hw) + 8
     else:
         feature_size = NUM_RANGE + 8
+    feature_size += int(cfg.obs_target_height)
     use_flag = ac.source != "none"
     obs_size = feature_size + int(use_flag)
     v_scale = jnp.array([dc.v_max_horizontal, dc.v_max_horizontal, dc.v_max_vertical])
@@ -223,7 +234,10 @@ def build_env(cfg: EnvConfig, *, classifier: Classifier | None = None,
         dist = jnp.linalg.norm(to_target)
         yaw = signed_angle_deg(heading, to_target)
         phi = jnp.concatenate([heading, vel / v_scale])
-        zeta = jnp.stack([dist / jnp.maximum(init_distance, 1e-6), yaw / 180.0])
+        zeta = [dist / jnp.maximum(init_distance, 1e-6), yaw / 180.0]
+        if cfg.obs_target_height:
+            zeta.append(to_target[2] / scene.ceiling)
+        zeta = jnp.stack(zeta)
         if depth_mode:
             raster = sensors_lib.depth_raster(scene, pos, heading, sc, k_depth)
             code = encoder(raster) if encoder is not None else raster.reshape(-1)

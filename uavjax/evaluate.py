@@ -28,6 +28,7 @@ import argparse
 import csv
 import json
 import logging
+import numbers
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -174,10 +175,15 @@ def evaluate_run(
         argument); nothing is written then.
     """
     run_dir = Path(run_dir)
-    if isinstance(trials, bool) or not isinstance(trials, int) or trials < 1:
+    if (
+        isinstance(trials, bool)
+        or not isinstance(trials, numbers.Integral)
+        or trials < 1
+    ):
         raise RunError(f"--trials: must be an integer >= 1, got {trials!r}")
-    if seed is not None and seed < 0:
-        raise RunError(f"--seed: must be >= 0, got {seed}")
+    trials = int(trials)
+    if seed is not None and (not isinstance(seed, numbers.Integral) or seed < 0):
+        raise RunError(f"--seed: must be an integer >= 0, got {seed!r}")
     if not run_dir.is_dir():
         raise RunError(f"{run_dir}: no such run directory")
     out_dir = run_dir if out is None else Path(out)
@@ -222,7 +228,7 @@ def evaluate_run(
         ckpt.close()
         absl_log.setLevel(level)
 
-    seed = cfg.train.eval_seed if seed is None else seed
+    seed = cfg.train.eval_seed if seed is None else int(seed)
     metrics, roll = evaluate_policy(
         trainer.env, trainer.act, state.agent.actor_params, trials, seed
     )
@@ -246,6 +252,7 @@ def evaluate_run(
     }
     row = markdown_row(result)
 
+    made_out = not out_dir.exists()
     out_dir.mkdir(parents=True, exist_ok=True)
     finals = {role: out_dir / name for role, name in OUTPUT_FILES.items()}
     tmps = {
@@ -273,9 +280,12 @@ def evaluate_run(
         )
         for role in OUTPUT_FILES:
             tmps[role].replace(finals[role])
-    finally:
+    except BaseException:
         for p in tmps.values():
             p.unlink(missing_ok=True)
+        if made_out and not any(out_dir.iterdir()):
+            out_dir.rmdir()
+        raise
     return {
         **result,
         "markdown_row": row,
@@ -294,7 +304,8 @@ def build_parser() -> argparse.ArgumentParser:
     """The CLI's argument parser."""
     p = _Parser(
         prog="python -m uavjax.evaluate",
-        description=__doc__.split("\n\n")[0],
+        description="Evaluate a training run's latest checkpoint (SPEC §10): writes "
+        "evaluation.json, evaluation.md, reward_curve.png and trajectories.png.",
     )
     p.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="a training run dir")
     p.add_argument("--trials", type=int, default=100, help="evaluation episodes (100)")

@@ -123,7 +123,7 @@ def train(cfg, run_dir: Path, *, resume: bool = False, progress: bool = True) ->
     tc = cfg.train
     trainer = make_trainer(cfg)
     ckpt = Checkpointer(run_dir / "checkpoints")
-    ts = trainer.init(jax.random.key(tc.seed))
+    ts = jax.jit(trainer.init)(jax.random.key(tc.seed))
     meta = {"chunk": 0, "episodes": 0, "ma_reward": None, "wall_s": 0.0}
     if resume:
         if ckpt.latest_step() is None:
