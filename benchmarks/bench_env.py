@@ -9,18 +9,21 @@ For every (observation mode, dynamics model, number of envs N) it times, in one 
   env step costs in physics alone. ``ratio = env time / bare time`` is then the price of
   sensing, collision, rewards, auto-reset and the controller.
 
-Each point: compile time (``lower().compile()``, reported apart), one warm-up call, then
-``--repeats`` timed calls (env and bare taking turns, so a changing machine load hits
-both alike), median. The env state threads through the calls, so episodes end and
-auto-reset as they do in training; the share of steps on which some env reset is
-reported. Points whose estimated time exceeds ``--max-seconds`` are skipped (listed in
-the output and the JSON), which on a CPU caps depth mode and the quadrotor.
+Each point: compile time (``lower().compile()``, reported apart), warm-up calls covering
+at least ``--preroll`` steps, then ``--repeats`` timed calls (env and bare taking turns,
+so a changing machine load hits both alike), median. The env state threads through the
+calls, so episodes end and auto-reset as they do in training; the share of steps on
+which some env reset is reported. Points whose estimated time exceeds
+``--max-seconds`` are skipped (listed in the output and the JSON), which on a CPU caps
+depth mode and the quadrotor.
 
-``--breakdown N`` (default 4096 for sensors + point mass) times the pieces of one env
-step separately at N envs, each ``vmap``-ed and jitted on its own from a steady-state
-batch: dynamics, swept-sphere collision (and its broad phase), range sensors (and their
-broad phase), target re-sampling, the full reset, the step without and with auto-reset,
-and the expert avoidance rule.
+``--breakdown N`` (default 4096; sensors + point mass) profiles one env step at N envs
+from a steady-state batch, two ways: (1) each piece ``vmap``-ed and jitted alone —
+bare physics, ``dyn.step``, swept-sphere collision and its broad phase, range sensors
+and their broad phase, ``lax.top_k``, target re-sampling, the full reset, the expert
+rule; (2) the whole step (with and without auto-reset) with target re-sampling,
+collision or range sensors replaced by trivial stand-ins in this process only, so each
+piece's cost shows in context, as XLA fuses it, by the time its removal saves.
 
     python benchmarks/bench_env.py --quick
     python benchmarks/bench_env.py --envs 1,64,1024,4096 --modes sensors --dynamics point_mass
@@ -31,6 +34,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import math
 import os
 import sys
 import time
@@ -108,6 +112,8 @@ def bench_point(env, dyn, n: int, k: int, args, seed: int = 0) -> dict[str, Any]
     bare_run, bare_compile = common.compile_timed(make_bare_run(dyn, k), data)
 
     stats = {"any_reset": [], "resets": []}
+    # Enough warm-up steps that episodes end (and auto-reset) at their steady rate.
+    warmup = max(1, math.ceil(args.preroll / k))
 
     def env_call(carry):
         state, key, any_reset, resets = env_run(carry[:2])
@@ -118,16 +124,17 @@ def bench_point(env, dyn, n: int, k: int, args, seed: int = 0) -> dict[str, Any]
     (t_env, t_bare), _ = common.time_interleaved(
         [env_call, bare_run],
         [(state, jax.random.key(seed + 1)), data],
-        warmup=1,
+        warmup=warmup,
         repeats=args.repeats,
     )
-    timed = slice(1, None)  # the warm-up call's episodes start from the first reset
+    timed = slice(warmup, None)  # warm-up episodes all start from the first reset
     any_reset = float(jnp.mean(jnp.stack(stats["any_reset"][timed]).astype(float)))
     resets = float(jnp.mean(jnp.stack(stats["resets"][timed]).astype(float)))
     steps = n * k
     return {
         "num_envs": n,
         "steps_per_call": k,
+        "warmup_calls": warmup,
         "substeps": dyn.config.substeps,
         "env_steps_per_s": steps / t_env.wall,
         "bare_steps_per_s": steps / t_bare.wall,
@@ -445,6 +452,12 @@ def parse_args(argv=None) -> argparse.Namespace:
     )
     p.add_argument("--repeats", type=int, default=3, help="timed calls per point (≥3)")
     p.add_argument(
+        "--preroll",
+        type=int,
+        default=16,
+        help="random-action steps before timing (at least one warm-up call)",
+    )
+    p.add_argument(
         "--max-seconds",
         type=float,
         default=None,
@@ -488,11 +501,12 @@ def parse_args(argv=None) -> argparse.Namespace:
 def main(argv=None) -> int:
     args = parse_args(argv)
     info = common.print_environment("bench_env: env steps/s vs bare mjx.step")
-    k_min, k_max = (2, 16) if args.quick else (4, 64)
+    k_min, k_max = (2, 16) if args.quick else (2, 64)
     rows, skipped = [], []
     print(
         f"# scene {args.scene}; random actions; K steps per call in one lax.scan "
-        f"(Python excluded); median of {args.repeats} after 1 warm-up; "
+        f"(Python excluded); median of {args.repeats} after warm-up calls of at least "
+        f"{args.preroll} steps; env and bare taking turns; "
         f"points estimated > {args.max_seconds:.0f} s skipped"
     )
     header = (
@@ -509,7 +523,8 @@ def main(argv=None) -> int:
             for n in sorted(args.envs):
                 k = args.steps or steps_per_call(n, args.env_steps, k_min, k_max)
                 if per_step is not None:
-                    estimate = per_step * n * k * (1 + args.repeats)
+                    calls = max(1, math.ceil(args.preroll / k)) + args.repeats
+                    estimate = per_step * n * k * calls
                     if estimate > args.max_seconds:
                         why = (
                             f"estimated {estimate:.0f} s to time > --max-seconds "

@@ -1,20 +1,24 @@
 """Ray casting: rays/s of ``uavjax.raycast`` against ``mjx.ray`` on the same boxes.
 
-Scene: ``K`` random axis-aligned boxes (half extents 1–5 m in x, y; 4–40 m tall, standing
-on the ground) uniform in the 1200 m arena, no cylinders, plus the ground plane. Ray
+Scene: ``K`` random axis-aligned boxes (half extents 1–5 m in x, y; 4–40 m tall,
+standing on the ground) uniform in the 1200 m arena, no cylinders, plus the ground. Ray
 origins are uniform in the arena at 10 m altitude, outside every box, with random
 headings. Two layouts per origin: ``sensors`` (the 12 range sensors, range 30 m) and
 ``depth`` (the 48 × 48 camera, rays up to the corner pixel's 34.2 m).
 
 Methods, all timed in the same run:
 
-* ``broad``: ``cast_rays`` with the broad phase (nearest 16 boxes per origin;
-  ``scenes.nearby``), the default;
+* ``default``: ``cast_rays`` as it comes: the broad phase (nearest 16 boxes per origin,
+  ``scenes.nearby``) where it pays, i.e. from ``BROAD_PHASE_MIN_RAYS`` rays per origin
+  (the depth layout), brute force below (the sensors layout);
+* ``nearby``: the broad phase forced on every layout (``broad_phase_min_rays=0``);
 * ``brute-scan`` / ``brute-bcast``: ``broad_phase=False``, obstacles visited by a
   ``lax.scan`` (default) or all at once as an ``[K, R]`` tensor (``obstacle_loop``);
-* ``mjx.ray``: MuJoCo MJX's ray caster, ``vmap``-ed over rays, on an equivalent MjModel
-  (box geoms, a plane and the ``<material>`` ``mjx.ray`` needs). It is brute force over
-  every geom; its answers are checked against ours on the timed rays.
+* ``mjx.ray``: MuJoCo MJX's ray caster on an equivalent MjModel (box geoms, a plane and
+  the ``<material>`` ``mjx.ray`` needs), ``vmap``-ed over chunks of ``MJX_CHUNK`` rays
+  (``lax.map(..., batch_size=...)``): its fastest batch here, 3× faster than one
+  ``vmap`` over every ray. It is brute force over every geom; its answers are checked
+  against ours on the timed rays.
 
 Sweeps: ``batch`` (origins 1 … 65 536 at ``--batch-boxes`` boxes) and ``obstacles``
 (64 … 4096 boxes at a fixed number of origins). Each point: compile time
@@ -23,7 +27,8 @@ between methods (``_common.time_interleaved``). Rates use the best (minimum) wal
 of the repeats, the least disturbed by other processes on a shared machine; medians and
 every repeat are kept in the JSON. In the obstacle sweep a slow method runs on fewer
 origins (its cost per ray does not depend on N); in the batch sweep points whose
-estimated call time exceeds ``--max-seconds`` are skipped and listed.
+estimated call time exceeds ``--max-seconds`` are skipped and listed (budgets:
+``--sweep-seconds``, ``--max-seconds``, ``--mjx-seconds``).
 
     python benchmarks/bench_raycast.py --quick
     python benchmarks/bench_raycast.py --boxes 64,1024 --batch-origins 1,4096
@@ -55,14 +60,16 @@ LAYOUTS = {
         SENSOR_CFG.depth_ray_range,
     ),
 }
-METHODS = ("broad", "brute-scan", "brute-bcast", "mjx.ray")
+METHODS = ("default", "nearby", "brute-scan", "brute-bcast", "mjx.ray")
+#: Rays per vmapped ``mjx.ray`` batch (64–256 ran best on a 2-core CPU).
+MJX_CHUNK = 128
 #: Issue targets: analytic ≥ 10× mjx.ray per ray; depth 64 → 1024 boxes ≤ 2× cost.
 TARGET_SPEEDUP = 10.0
 TARGET_SCALING = 2.0
 
 
 def box_scene(num_boxes: int, seed: int = 0) -> scenes.Scene:
-    """A box-only scene: ``num_boxes`` random boxes on the ground, one padding cylinder."""
+    """A box-only scene: ``num_boxes`` random boxes on the ground, no cylinders."""
     rng = np.random.default_rng(seed)
     half = np.c_[
         rng.uniform(1.0, 5.0, (num_boxes, 2)), rng.uniform(2.0, 20.0, num_boxes)
@@ -89,7 +96,7 @@ def box_scene(num_boxes: int, seed: int = 0) -> scenes.Scene:
 
 
 def origins_and_dirs(scene: scenes.Scene, n: int, layout: str, seed: int = 1):
-    """``n`` origins outside every box at 10 m and their ray directions ``[n, R, 3]``."""
+    """``n`` origins outside every box, 10 m up, and their ray directions ``[n, R, 3]``."""
     rng = np.random.default_rng(seed)
     clearance = jax.jit(jax.vmap(scenes.point_clearance, (None, 0)))
     pts = np.zeros((0, 3), np.float32)
@@ -144,10 +151,16 @@ def make_fn(method: str, scene: scenes.Scene, max_range: float, mjx_parts=None):
         def f(scene, origins, dirs):
             del scene
             flat = jnp.broadcast_to(origins[:, None], dirs.shape).reshape(-1, 3)
-            return jax.vmap(one)(flat, dirs.reshape(-1, 3)).reshape(dirs.shape[:2])
+            chunk = min(MJX_CHUNK, flat.shape[0])
+            dist = jax.lax.map(
+                lambda x: one(*x), (flat, dirs.reshape(-1, 3)), batch_size=chunk
+            )
+            return dist.reshape(dirs.shape[:2])
 
         return f
-    kw: dict[str, Any] = {"broad_phase": method == "broad"}
+    kw: dict[str, Any] = {"broad_phase": method in ("default", "nearby")}
+    if method == "nearby":
+        kw["broad_phase_min_rays"] = 0
     if method == "brute-bcast":
         kw["obstacle_loop"] = "broadcast"
 
@@ -168,7 +181,8 @@ class Estimator:
         best = None
         for (m, lay, kk), s in self.per_ray.items():
             if m == method and lay == layout and kk <= k:
-                scale = k / kk if method != "broad" else 1.0
+                # Brute force grows faster than K (caches): be pessimistic.
+                scale = 1.0 if method == "nearby" else (k / kk) ** 1.5
                 est = s * rays * scale
                 best = est if best is None else min(best, est)
         return best
@@ -214,8 +228,12 @@ def run_point(
     for method in methods:
         n_m = n
         guess = est.estimate(method, layout, k, n * rays_per_origin)
-        if guess is not None and guess > args.max_seconds:
-            n_m = int(n * args.max_seconds / guess)
+        if method == "mjx.ray":
+            budget = args.mjx_seconds
+        else:
+            budget = args.sweep_seconds if sweep == "obstacles" else args.max_seconds
+        if guess is not None and guess > budget:
+            n_m = int(n * budget / guess)
         if method == "brute-bcast":
             n_m = min(n_m, MAX_BCAST_PAIRS // (k * rays_per_origin))
         if n_m < n and (sweep == "batch" or n_m < 1):
@@ -316,15 +334,25 @@ def summary(results: list[dict]) -> dict[str, Any]:
     for layout in LAYOUTS:
         for k in sorted({r["boxes"] for r in results if r["sweep"] == "obstacles"}):
             mj = rate("obstacles", layout, k, "mjx.ray")
-            for method in ("broad", "brute-scan"):
+            for method in ("default", "nearby", "brute-scan"):
                 ours = rate("obstacles", layout, k, method)
                 if mj and ours:
                     out["speedup_vs_mjx"][f"{layout}/K={k}/{method}"] = ours / mj
-        for method in ("broad", "brute-scan", "mjx.ray"):
+        for method in ("default", "nearby", "brute-scan", "mjx.ray"):
             a = rate("obstacles", layout, 64, method)
             b = rate("obstacles", layout, 1024, method)
             if a and b:
                 out["scaling_64_to_1024"][f"{layout}/{method}"] = a / b
+    speedups = [
+        v for key, v in out["speedup_vs_mjx"].items() if key.endswith("/default")
+    ]
+    scaling = out["scaling_64_to_1024"].get("depth/default")
+    out["targets_met"] = {
+        "min_default_speedup_vs_mjx": min(speedups) if speedups else None,
+        "speedup_ok": bool(speedups) and min(speedups) >= TARGET_SPEEDUP,
+        "depth_scaling_64_to_1024": scaling,
+        "scaling_ok": scaling is not None and scaling <= TARGET_SCALING,
+    }
     return out
 
 
@@ -343,7 +371,7 @@ def markdown(results: list[dict], env: dict[str, Any]) -> str:
             "",
             f"| layout | {key} | origins × rays | "
             + " | ".join(METHODS)
-            + " | broad / mjx | broad overflow | compile broad (s) |",
+            + " | default / mjx | nearby overflow | compile default (s) |",
             "|---|---:|---:|" + "---:|" * len(METHODS) + "---:|---:|---:|",
         ]
         points = sorted(
@@ -361,12 +389,12 @@ def markdown(results: list[dict], env: dict[str, Any]) -> str:
                 for m in METHODS
             ]
             ratio = (
-                f"{by['broad']['rays_per_s'] / by['mjx.ray']['rays_per_s']:.0f}×"
-                if "broad" in by and "mjx.ray" in by
+                f"{by['default']['rays_per_s'] / by['mjx.ray']['rays_per_s']:.0f}×"
+                if "default" in by and "mjx.ray" in by
                 else "—"
             )
-            ov = f"{by['broad']['overflow_rate']:.3f}" if "broad" in by else "—"
-            comp = f"{by['broad']['compile_s']:.2f}" if "broad" in by else "—"
+            ov = f"{by['nearby']['overflow_rate']:.3f}" if "nearby" in by else "—"
+            comp = f"{by['default']['compile_s']:.2f}" if "default" in by else "—"
             lead = k if sweep == "obstacles" else n
             lines.append(
                 f"| {layout} | {lead} | {n} × {LAYOUTS[layout][0]} | "
@@ -403,10 +431,22 @@ def main(argv=None) -> int:
     p.add_argument("--layouts", type=common.str_list, default=list(LAYOUTS))
     p.add_argument("--methods", type=common.str_list, default=list(METHODS))
     p.add_argument(
+        "--mjx-seconds",
+        type=float,
+        default=1.0,
+        help="mjx.ray's call-time budget in both sweeps",
+    )
+    p.add_argument(
         "--max-seconds",
         type=float,
         default=5.0,
-        help="skip points whose call would take longer",
+        help="batch sweep: skip points whose call would take longer",
+    )
+    p.add_argument(
+        "--sweep-seconds",
+        type=float,
+        default=1.0,
+        help="obstacle sweep: time fewer origins where a call would take longer",
     )
     p.add_argument(
         "--max-depth-origins",
@@ -424,7 +464,8 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     if args.quick:
         args.boxes, args.batch_origins = [64, 1024], [1, 256, 4096]
-        args.repeats, args.max_seconds = 3, 2.0
+        args.repeats, args.max_seconds, args.sweep_seconds = 3, 2.0, 0.5
+        args.mjx_seconds = 0.5
     sweep_n = dict(zip(LAYOUTS, args.sweep_origins or [4096, 64], strict=True))
     env = common.print_environment("uavjax ray casting vs mjx.ray")
     start = time.perf_counter()
@@ -471,7 +512,9 @@ def main(argv=None) -> int:
     table = markdown(results, env)
     print("\n" + table + "\n")
     for key, val in summ.items():
-        print(key, {k: round(v, 2) for k, v in val.items()})
+        print(
+            key, {k: round(v, 2) if isinstance(v, float) else v for k, v in val.items()}
+        )
     if skipped:
         print("skipped:", *skipped, sep="\n  ")
     payload = {

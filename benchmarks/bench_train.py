@@ -18,6 +18,7 @@ one update inside the chunk is derived as (t(U) − t(0)) / (U·C).
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 import time
@@ -34,6 +35,7 @@ from uavjax.agents import make_agent  # noqa: E402
 from uavjax.env import build_env  # noqa: E402
 from uavjax.replay import Transition  # noqa: E402
 from uavjax.training import make_trainer, run_config  # noqa: E402
+from uavjax.wrappers import batch_env  # noqa: E402
 
 
 def reference_update(cfg, obs_size: int, action_size: int, repeats: int) -> dict:
@@ -75,11 +77,11 @@ def reference_update(cfg, obs_size: int, action_size: int, repeats: int) -> dict
     }
 
 
-def bench_point(args, n: int, u: int, chunk_iters: int) -> dict[str, Any]:
-    """Compiles and times ``trainer.chunk`` for ``n`` envs and ``u`` updates/iter."""
-    total = n * chunk_iters * (2 + args.repeats)
+def train_config(args, n: int, u: int, chunk_iters: int):
+    """The run config of one point: no warm-up, a buffer holding the whole run."""
+    total = n * (args.preroll + chunk_iters * (1 + args.warmup_chunks + args.repeats))
     capacity = max(total, args.min_buffer)
-    cfg = run_config(
+    return run_config(
         scene=args.scene,
         algo=args.algo,
         obs=args.obs,
@@ -91,24 +93,61 @@ def bench_point(args, n: int, u: int, chunk_iters: int) -> dict[str, Any]:
             f"train.chunk_iters={chunk_iters}",
         ],
     )
-    trainer = make_trainer(cfg, env=build_env(cfg.env))
+
+
+def preroll(env, n: int, steps: int, seed: int = 1):
+    """The env batch after ``steps`` random-action steps from reset, or None if 0.
+
+    Training starts with every env at its first step, so no episode ends (and no
+    auto-reset runs) for a while; starting from a pre-rolled batch times the steady
+    state, in which episodes end and reset as they do later in a run.
+    """
+    if steps == 0:
+        return None
+    benv = batch_env(env, n)
+
+    def run(key):
+        k_reset, k_act = jax.random.split(key)
+
+        def body(s, k):
+            a = jax.random.uniform(k, (n, env.action_size), minval=-1.0, maxval=1.0)
+            return benv.step(s, a), None
+
+        state = benv.reset(k_reset)
+        return jax.lax.scan(body, state, jax.random.split(k_act, steps))[0]
+
+    return jax.jit(run)(jax.random.key(seed))
+
+
+def bench_point(args, cfg, env, env_state) -> dict[str, Any]:
+    """Compiles and times ``trainer.chunk`` for one config (N envs, U updates/iter)."""
+    tc = cfg.train
+    n, u, chunk_iters = tc.num_envs, tc.updates_per_iter, tc.chunk_iters
+    trainer = make_trainer(cfg, env=env)
     ts = jax.jit(trainer.init)(jax.random.key(0))
+    if env_state is not None:
+        ts = ts.replace(env=env_state)
     chunk, compile_s = common.compile_timed(trainer.chunk, ts)
-    learned = []
+    learned, ended = [], []
 
     def call(ts):
         ts, stats = chunk(ts)
         learned.append(stats["learning"])
+        ended.append(jnp.any(stats["finished"], axis=-1))
         return ts
 
-    timing, ts = common.time_calls(call, ts, warmup=1, repeats=args.repeats)
-    learning = float(jnp.mean(jnp.stack(learned).astype(float)))
+    timing, ts = common.time_calls(
+        call, ts, warmup=args.warmup_chunks, repeats=args.repeats
+    )
+    timed = slice(args.warmup_chunks, None)
+    learning = float(jnp.mean(jnp.stack(learned[timed]).astype(float)))
+    reset_share = float(jnp.mean(jnp.stack(ended[timed]).astype(float)))
     steps = n * chunk_iters
     return {
         "num_envs": n,
         "updates_per_iter": u,
         "chunk_iters": chunk_iters,
-        "buffer_capacity": capacity,
+        "buffer_capacity": tc.buffer_capacity,
         "obs_size": trainer.obs_size,
         "env_steps_per_s": steps / timing.wall,
         "updates_per_s": u * chunk_iters / timing.wall,
@@ -117,6 +156,8 @@ def bench_point(args, n: int, u: int, chunk_iters: int) -> dict[str, Any]:
         "compile_s": compile_s,
         "times": timing,
         "share_of_iterations_learning": learning,
+        "share_of_iterations_with_a_reset": reset_share,
+        "preroll_steps": args.preroll,
         "env_steps_done": int(ts.env_steps),
         "load_average": list(os.getloadavg()),
     }
@@ -147,6 +188,13 @@ def parse_args(argv=None) -> argparse.Namespace:
         help="iterations per chunk (default 10; --quick 4)",
     )
     p.add_argument("--repeats", type=int, default=3, help="timed chunks (≥3)")
+    p.add_argument("--warmup-chunks", type=int, default=1, help="untimed chunks first")
+    p.add_argument(
+        "--preroll",
+        type=int,
+        default=32,
+        help="random-action env steps before training starts (0: from reset)",
+    )
     p.add_argument(
         "--min-buffer",
         type=int,
@@ -161,7 +209,13 @@ def parse_args(argv=None) -> argparse.Namespace:
         "(default 90; --quick 20)",
     )
     p.add_argument(
-        "--json", default=None, help="default benchmarks/results/train_<device>.json"
+        "--json",
+        default=None,
+        help="output (default benchmarks/results/train_<device>.json); rows of an "
+        "existing file are kept unless re-measured",
+    )
+    p.add_argument(
+        "--no-merge", action="store_true", help="overwrite the JSON instead of merging"
     )
     args = p.parse_args(argv)
     if args.envs is None:
@@ -194,16 +248,18 @@ def main(argv=None) -> int:
     c = args.chunk_iters
     print(
         f"# {args.scene}/{args.obs}, {args.algo}, warmup_steps=0, C={c} iterations per "
-        f"chunk, median of {args.repeats} chunks after 1 warm-up; points estimated > "
+        f"chunk, envs pre-rolled {args.preroll} random steps, median of {args.repeats} "
+        f"chunks after {args.warmup_chunks} warm-up; points estimated > "
         f"{args.max_seconds:.0f} s skipped"
     )
     print(
         f"{'N':>5} {'U':>3} {'env steps/s':>12} {'updates/s':>10} {'chunk s':>8} "
-        f"{'ms/update':>10} {'compile':>8}"
+        f"{'ms/update':>10} {'compile':>8} {'reset its':>9}"
     )
     rows, skipped = [], []
     for n in sorted(args.envs):
         t0 = None  # iteration time without updates at this N
+        env, env_state = None, None  # built once per N, shared by every U
         for u in sorted(args.updates):
             if t0 is not None:
                 env_iter = t0
@@ -215,7 +271,7 @@ def main(argv=None) -> int:
                     else 0.0
                 )
             est_iter = env_iter + u * ref["update_s"]
-            estimate = est_iter * c * (1 + args.repeats)
+            estimate = est_iter * c * (args.warmup_chunks + args.repeats)
             if estimate > args.max_seconds:
                 why = (
                     f"estimated {estimate:.0f} s to time > --max-seconds "
@@ -224,7 +280,11 @@ def main(argv=None) -> int:
                 skipped.append({"num_envs": n, "updates_per_iter": u, "reason": why})
                 print(f"{n:>5} {u:>3} skipped: {why}")
                 continue
-            r = bench_point(args, n, u, c)
+            cfg = train_config(args, n, u, c)
+            if env is None:
+                env = build_env(cfg.env)
+                env_state = preroll(env, n, args.preroll)
+            r = bench_point(args, cfg, env, env_state)
             if u == 0:
                 t0 = r["iteration_s"]
             if u > 0 and t0 is not None:
@@ -235,7 +295,8 @@ def main(argv=None) -> int:
             print(
                 f"{n:>5} {u:>3} {common.fmt_rate(r['env_steps_per_s']):>12} "
                 f"{r['updates_per_s']:>10.1f} {r['chunk_s']:>8.2f} {pu:>10} "
-                f"{r['compile_s']:>7.1f}s",
+                f"{r['compile_s']:>7.1f}s "
+                f"{r['share_of_iterations_with_a_reset']:>9.0%}",
                 flush=True,
             )
 
@@ -250,9 +311,35 @@ def main(argv=None) -> int:
         "rows": rows,
         "skipped": skipped,
     }
+    if path.exists() and not args.no_merge:
+        payload = _merge(json.loads(path.read_text()), payload)
     common.write_json(path, payload)
     print(f"# wrote {path}")
     return 0
+
+
+def _merge(old: dict[str, Any], new: dict[str, Any]) -> dict[str, Any]:
+    """New rows replace old ones of the same (scene, obs, algo, N, U); the rest kept."""
+    same = all(old.get(k) == new[k] for k in ("scene", "obs", "algo"))
+    if not same:
+        return new
+
+    def key(r):
+        return (r["num_envs"], r["updates_per_iter"])
+
+    fresh = {key(r) for r in new["rows"]} | {key(r) for r in new["skipped"]}
+    out = dict(new)
+    out["rows"] = sorted(
+        [r for r in old.get("rows", []) if key(r) not in fresh] + new["rows"], key=key
+    )
+    measured = {key(r) for r in out["rows"]}
+    out["skipped"] = [
+        r for r in old.get("skipped", []) if key(r) not in fresh | measured
+    ] + new["skipped"]
+    out["previous_environments"] = (
+        old.get("previous_environments", []) + [old.get("environment")]
+    )[-10:]
+    return out
 
 
 if __name__ == "__main__":

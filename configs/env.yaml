@@ -44,7 +44,7 @@ rewards:
   sec_mu1: 0.05           # μ₁
   sec_mu2: 0.15           # μ₂
   progress_scale: 10.0    # Φ = −distance / scale (kind: progress)
-  progress_gamma: 0.98    # γ of the shaping term (match the agent's discount)
+  progress_gamma: 1.0     # γ_s of the shaping term: 1 = distance gained (see uavjax.rewards)
 avoidance:
   source: none            # none | expert | classifier (set by --avoidance)
   beta_sec: 25.0          # free-sensor threshold β (urban 25 m, rural/forest 10 m)

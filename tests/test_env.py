@@ -19,6 +19,13 @@ def jitted(env):
     return jax.jit(env.reset), jax.jit(env.step)
 
 
+@pytest.fixture(scope="module")
+def open_env():
+    """An env whose scene lives in the state, so a test can put its own scene there."""
+    env = make_env("urban", random_scene=True, max_steps=5)
+    return env, env.reset(jax.random.key(0)), jax.jit(env.step)
+
+
 def wall_scene(env, wall_x=None):
     """A scene with nothing in it but (optionally) one wall across the x axis."""
     s = env.scene
@@ -115,11 +122,9 @@ def test_batch_equals_loop(env, jitted):
         assert float(bs.reward[i]) == pytest.approx(float(s.reward), abs=1e-5)
 
 
-def test_arrival_ends_episode_with_reward():
-    env = make_env("urban", random_scene=True)
-    s = placed(env, env.reset(jax.random.key(0)), (0, 0, 10), (20, 0, 10),
-               scene=wall_scene(env))
-    step = jax.jit(env.step)
+def test_arrival_ends_episode_with_reward(open_env):
+    env, s0, step = open_env
+    s = placed(env, s0, (0, 0, 10), (14, 0, 10), scene=wall_scene(env))
     for _ in range(10):
         s = step(s, jnp.array([1.0, 0.0, 0.0]))
         if bool(s.done):
@@ -129,12 +134,11 @@ def test_arrival_ends_episode_with_reward():
     assert float(s.metrics["reward/arrival"]) == 8.0
 
 
-def test_collision_ends_episode():
-    env = make_env("urban", random_scene=True)
+def test_collision_ends_episode(open_env):
+    env, s0, step = open_env
     # At 10 m/s towards a 0.2 m wall 20 m ahead: it must not tunnel through.
-    s = placed(env, env.reset(jax.random.key(0)), (0, 0, 10), (300, 0, 10),
-               vel=(10, 0, 0), scene=wall_scene(env, wall_x=20.0))
-    step = jax.jit(env.step)
+    s = placed(env, s0, (0, 0, 10), (300, 0, 10), vel=(10, 0, 0),
+               scene=wall_scene(env, wall_x=20.0))
     for _ in range(8):
         s = step(s, jnp.array([1.0, 0.0, 0.0]))
         assert float(s.info["position"][0]) < 21.0 or bool(s.done)
@@ -144,10 +148,8 @@ def test_collision_ends_episode():
     assert float(s.metrics["reward/collision"]) == -12.0
 
 
-def test_out_of_range_and_timeout():
-    env = make_env("urban", random_scene=True, max_steps=5)
-    s0 = env.reset(jax.random.key(0))
-    step = jax.jit(env.step)
+def test_out_of_range_and_timeout(open_env):
+    env, s0, step = open_env
     s = placed(env, s0, (597, 0, 10), (300, 0, 10), vel=(10, 0, 0),
                scene=wall_scene(env))
     s = step(s, jnp.array([1.0, 0.0, 0.0]))

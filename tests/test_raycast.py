@@ -17,8 +17,15 @@ from uavjax import raycast, scenes, sensors
 MAX_RANGE = 50.0
 
 
-def make_scene(box_center=(), box_half=(), cyl_center=(), cyl_radius=(), cyl_height=(),
-               box_valid=None, cyl_valid=None) -> scenes.Scene:
+def make_scene(
+    box_center=(),
+    box_half=(),
+    cyl_center=(),
+    cyl_radius=(),
+    cyl_height=(),
+    box_valid=None,
+    cyl_valid=None,
+) -> scenes.Scene:
     """A Scene from plain lists; empty kinds get one invalid zero-size padding row."""
     f32 = np.float32
     bc = np.asarray(box_center, f32).reshape(-1, 3)
@@ -34,22 +41,37 @@ def make_scene(box_center=(), box_half=(), cyl_center=(), cyl_radius=(), cyl_hei
         cc, cr, ch = np.zeros((1, 2), f32), np.zeros(1, f32), np.zeros(1, f32)
         cv = np.zeros(1, bool)
     return scenes.Scene(
-        box_center=jnp.asarray(bc), box_half=jnp.asarray(bh), box_valid=jnp.asarray(bv),
-        cyl_center=jnp.asarray(cc), cyl_radius=jnp.asarray(cr),
-        cyl_height=jnp.asarray(ch), cyl_valid=jnp.asarray(cv),
-        arena_half=jnp.float32(600.0), ceiling=jnp.float32(120.0),
-        start=jnp.zeros(3, jnp.float32), target_distance=jnp.zeros(2, jnp.float32),
-        target_height=jnp.zeros(2, jnp.float32), target_clearance=jnp.float32(2.0))
+        box_center=jnp.asarray(bc),
+        box_half=jnp.asarray(bh),
+        box_valid=jnp.asarray(bv),
+        cyl_center=jnp.asarray(cc),
+        cyl_radius=jnp.asarray(cr),
+        cyl_height=jnp.asarray(ch),
+        cyl_valid=jnp.asarray(cv),
+        arena_half=jnp.float32(600.0),
+        ceiling=jnp.float32(120.0),
+        start=jnp.zeros(3, jnp.float32),
+        target_distance=jnp.zeros(2, jnp.float32),
+        target_height=jnp.zeros(2, jnp.float32),
+        target_clearance=jnp.float32(2.0),
+    )
 
 
-def random_scene(rng: np.random.Generator, kb: int = 8, kc: int = 8,
-                 extent: float = 25.0) -> scenes.Scene:
+def random_scene(
+    rng: np.random.Generator, kb: int = 8, kc: int = 8, extent: float = 25.0
+) -> scenes.Scene:
     half = rng.uniform(0.3, 5.0, (kb, 3))
-    center = np.c_[rng.uniform(-extent, extent, (kb, 2)),
-                   rng.uniform(-2.0, 12.0, kb)]  # some boxes cut the ground
+    center = np.c_[
+        rng.uniform(-extent, extent, (kb, 2)), rng.uniform(-2.0, 12.0, kb)
+    ]  # some boxes cut the ground
     cyl_h = rng.uniform(1.0, 20.0, kc)
-    return make_scene(center, half, rng.uniform(-extent, extent, (kc, 2)),
-                      rng.uniform(0.2, 4.0, kc), cyl_h)
+    return make_scene(
+        center,
+        half,
+        rng.uniform(-extent, extent, (kc, 2)),
+        rng.uniform(0.2, 4.0, kc),
+        cyl_h,
+    )
 
 
 def mujoco_model(scene: scenes.Scene) -> mujoco.MjModel:
@@ -60,19 +82,28 @@ def mujoco_model(scene: scenes.Scene) -> mujoco.MjModel:
         return " ".join(fmt(np.float32(x)) for x in xs)
 
     geoms = ['<geom type="plane" size="0 0 1"/>']
-    for c, h, v in zip(np.asarray(scene.box_center), np.asarray(scene.box_half),
-                       np.asarray(scene.box_valid), strict=True):
+    for c, h, v in zip(
+        np.asarray(scene.box_center),
+        np.asarray(scene.box_half),
+        np.asarray(scene.box_valid),
+        strict=True,
+    ):
         if v:
             geoms.append(f'<geom type="box" pos="{vec(*c)}" size="{vec(*h)}"/>')
-    for c, r, h, v in zip(np.asarray(scene.cyl_center), np.asarray(scene.cyl_radius),
-                          np.asarray(scene.cyl_height), np.asarray(scene.cyl_valid),
-                          strict=True):
+    for c, r, h, v in zip(
+        np.asarray(scene.cyl_center),
+        np.asarray(scene.cyl_radius),
+        np.asarray(scene.cyl_height),
+        np.asarray(scene.cyl_valid),
+        strict=True,
+    ):
         if v:
             # pos z = height / 2 and half-height size, computed in float64 from the
             # float32 height so the top lies exactly where ours does.
             hh = float(np.float32(h)) / 2
-            geoms.append(f'<geom type="cylinder" pos="{vec(*c)} {hh!r}" '
-                         f'size="{vec(r)} {hh!r}"/>')
+            geoms.append(
+                f'<geom type="cylinder" pos="{vec(*c)} {hh!r}" size="{vec(r)} {hh!r}"/>'
+            )
     xml = f"<mujoco><worldbody>{''.join(geoms)}</worldbody></mujoco>"
     return mujoco.MjModel.from_xml_string(xml)
 
@@ -89,8 +120,16 @@ def mj_ray_distances(scene, origins, dirs, max_range):
         for j in range(dirs.shape[1]):
             # geomgroup None: all groups; flg_static 1: our geoms are on the world body
             # (static); bodyexclude -1: exclude nothing.
-            x = mujoco.mj_ray(model, data, origins[i].astype(np.float64),
-                              dirs[i, j].astype(np.float64), None, 1, -1, geomid)
+            x = mujoco.mj_ray(
+                model,
+                data,
+                origins[i].astype(np.float64),
+                dirs[i, j].astype(np.float64),
+                None,
+                1,
+                -1,
+                geomid,
+            )
             out[i, j] = max_range if x < 0 else min(x, max_range)
             if 0 <= x < max_range:
                 hit_type[i, j] = model.geom_type[geomid[0]]
@@ -99,8 +138,11 @@ def mj_ray_distances(scene, origins, dirs, max_range):
 
 def assert_hits_every_kind(hit_type):
     """A real test: the reference rays hit boxes, cylinders and the ground."""
-    for kind in (mujoco.mjtGeom.mjGEOM_BOX, mujoco.mjtGeom.mjGEOM_CYLINDER,
-                 mujoco.mjtGeom.mjGEOM_PLANE):
+    for kind in (
+        mujoco.mjtGeom.mjGEOM_BOX,
+        mujoco.mjtGeom.mjGEOM_CYLINDER,
+        mujoco.mjtGeom.mjGEOM_PLANE,
+    ):
         assert (hit_type == kind).mean() > 0.03, kind
 
 
@@ -114,19 +156,30 @@ def random_origins(rng, scene, n, extent=30.0, min_clearance=1e-2):
     out = []
     clearance = jax.jit(jax.vmap(scenes.point_clearance, (None, 0)))
     while len(out) < n:
-        p = np.c_[rng.uniform(-extent, extent, (4 * n, 2)),
-                  rng.uniform(0.05, 25.0, 4 * n)].astype(np.float32)
+        p = np.c_[
+            rng.uniform(-extent, extent, (4 * n, 2)), rng.uniform(0.05, 25.0, 4 * n)
+        ].astype(np.float32)
         ok = np.asarray(clearance(scene, jnp.asarray(p))) > min_clearance
         out.extend(p[ok])
     return np.asarray(out[:n])
 
 
-STATIC = ("broad_phase", "max_boxes", "max_cylinders", "obstacle_loop", "unroll")
+STATIC = (
+    "broad_phase",
+    "max_boxes",
+    "max_cylinders",
+    "broad_phase_min_rays",
+    "obstacle_loop",
+    "unroll",
+)
+#: Forces the broad phase whatever the number of rays (see BROAD_PHASE_MIN_RAYS).
+FORCE = {"broad_phase_min_rays": 0}
 cast = jax.jit(raycast.cast_rays_with_overflow, static_argnames=STATIC)
 cast_rays = jax.jit(raycast.cast_rays, static_argnames=STATIC)
 
 
 # --------------------------------------------------------------------- against mj_ray
+
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_matches_mj_ray(seed):
@@ -137,8 +190,9 @@ def test_matches_mj_ray(seed):
     ref, hit_type = mj_ray_distances(scene, origins, dirs, MAX_RANGE)
     assert_hits_every_kind(hit_type)
     for loop in ("scan", "broadcast"):
-        ours, _ = cast(scene, origins, dirs, MAX_RANGE, broad_phase=False,
-                       obstacle_loop=loop)
+        ours, _ = cast(
+            scene, origins, dirs, MAX_RANGE, broad_phase=False, obstacle_loop=loop
+        )
         np.testing.assert_allclose(np.asarray(ours), ref, atol=1e-4, rtol=0)
 
 
@@ -148,7 +202,9 @@ def test_matches_mj_ray_through_broad_phase():
     origins = random_origins(rng, scene, 300, extent=40.0)
     dirs = unit(rng.normal(size=(300, 8, 3)))
     max_range = 12.0
-    ours, overflow = cast(scene, origins, dirs, max_range, max_boxes=6, max_cylinders=6)
+    ours, overflow = cast(
+        scene, origins, dirs, max_range, max_boxes=6, max_cylinders=6, **FORCE
+    )
     ref, hit_type = mj_ray_distances(scene, origins, dirs, max_range)
     assert_hits_every_kind(hit_type)
     ok = ~np.asarray(overflow)
@@ -171,12 +227,15 @@ def test_matches_mj_ray_axis_aligned_directions():
 
 # ------------------------------------------------------------------ closed-form cases
 
+
 def test_closed_form_box_cylinder_ground():
-    scene = make_scene([[10.0, 0.0, 5.0]], [[1.0, 2.0, 5.0]],
-                       [[0.0, 10.0]], [2.0], [6.0])
+    scene = make_scene(
+        [[10.0, 0.0, 5.0]], [[1.0, 2.0, 5.0]], [[0.0, 10.0]], [2.0], [6.0]
+    )
     origin = np.array([0.0, 0.0, 3.0], np.float32)
-    dirs = np.array([[1, 0, 0], [0, 1, 0], [0, 0, -1], [0, 0, 1], [-1, 0, 0]],
-                    np.float32)
+    dirs = np.array(
+        [[1, 0, 0], [0, 1, 0], [0, 0, -1], [0, 0, 1], [-1, 0, 0]], np.float32
+    )
     d = np.asarray(cast_rays(scene, origin, dirs, MAX_RANGE))
     np.testing.assert_allclose(d, [9.0, 8.0, 3.0, MAX_RANGE, MAX_RANGE], atol=1e-6)
     # Over the cylinder, straight down: its top cap at 6 m.
@@ -198,8 +257,12 @@ def test_origin_below_ground_or_on_it_is_zero():
 
 
 def test_empty_scene_reads_max_range_up():
-    d = cast_rays(make_scene(), np.array([0, 0, 5.0], np.float32),
-                          unit([[1, 0, 0], [0, 0, 1], [1, 1, 1]]), 10.0)
+    d = cast_rays(
+        make_scene(),
+        np.array([0, 0, 5.0], np.float32),
+        unit([[1, 0, 0], [0, 0, 1], [1, 1, 1]]),
+        10.0,
+    )
     np.testing.assert_array_equal(np.asarray(d), 10.0)
 
 
@@ -228,8 +291,10 @@ def directions(draw):
 
 @st.composite
 def box_and_inside_point(draw):
-    center = np.array([draw(finite(-50, 50)), draw(finite(-50, 50)),
-                       draw(finite(0.5, 30))], np.float32)
+    center = np.array(
+        [draw(finite(-50, 50)), draw(finite(-50, 50)), draw(finite(0.5, 30))],
+        np.float32,
+    )
     half = np.array([draw(finite(0.1, 10)) for _ in range(3)], np.float32)
     frac = np.array([draw(finite(-0.95, 0.95)) for _ in range(3)], np.float32)
     return center, half, (center + frac * half).astype(np.float32)
@@ -245,11 +310,20 @@ def test_origin_inside_box_is_zero(box, direction):
 
 
 @settings(max_examples=60, deadline=None)
-@given(finite(-50, 50), finite(-50, 50), finite(0.2, 5), finite(1, 30),
-       finite(0, 0.95), finite(0, 2 * np.pi), finite(0.02, 0.98), directions())
+@given(
+    finite(-50, 50),
+    finite(-50, 50),
+    finite(0.2, 5),
+    finite(1, 30),
+    finite(0, 0.95),
+    finite(0, 2 * np.pi),
+    finite(0.02, 0.98),
+    directions(),
+)
 def test_origin_inside_cylinder_is_zero(cx, cy, r, h, fr, ang, fz, direction):
-    point = np.array([cx + fr * r * np.cos(ang), cy + fr * r * np.sin(ang), fz * h],
-                     np.float32)
+    point = np.array(
+        [cx + fr * r * np.cos(ang), cy + fr * r * np.sin(ang), fz * h], np.float32
+    )
     scene = make_scene(cyl_center=[[cx, cy]], cyl_radius=[r], cyl_height=[h])
     d = cast_rays(scene, point, direction[None], MAX_RANGE)
     assert float(d[0]) == 0.0
@@ -266,10 +340,13 @@ def closed_form_axis_hit(center, half, origin, axis, sign):
 
 
 @settings(max_examples=80, deadline=None)
-@given(st.integers(0, 2), st.sampled_from([-1.0, 1.0]),
-       st.lists(st.integers(-8, 8), min_size=3, max_size=3),
-       st.lists(st.integers(1, 4), min_size=3, max_size=3),
-       st.lists(st.integers(-12, 12), min_size=3, max_size=3))
+@given(
+    st.integers(0, 2),
+    st.sampled_from([-1.0, 1.0]),
+    st.lists(st.integers(-8, 8), min_size=3, max_size=3),
+    st.lists(st.integers(1, 4), min_size=3, max_size=3),
+    st.lists(st.integers(-12, 12), min_size=3, max_size=3),
+)
 def test_axis_parallel_rays_incl_face_grazing(axis, sign, c, h, o):
     """Rays along an axis; integer coordinates put origins exactly on face planes."""
     center = np.array(c, np.float64) + np.array([0, 0, 20.0])
@@ -280,8 +357,9 @@ def test_axis_parallel_rays_incl_face_grazing(axis, sign, c, h, o):
     direction = np.zeros(3, np.float32)
     direction[axis] = sign
     scene = make_scene([center], [half])
-    d = float(cast_rays(scene, origin.astype(np.float32), direction[None],
-                                MAX_RANGE)[0])
+    d = float(
+        cast_rays(scene, origin.astype(np.float32), direction[None], MAX_RANGE)[0]
+    )
     expect = closed_form_axis_hit(center, half, origin, axis, sign)
     if axis == 2 and sign < 0:
         expect = min(expect, origin[2])  # the ground
@@ -311,18 +389,30 @@ def test_rays_grazing_faces_and_caps(half_8ths, top_4ths, y_frac):
 
 
 @settings(max_examples=40, deadline=None)
-@given(st.lists(st.tuples(finite(-5, 5), finite(-5, 5), finite(0, 10)), min_size=1,
-                max_size=6), directions())
+@given(
+    st.lists(
+        st.tuples(finite(-5, 5), finite(-5, 5), finite(0, 10)), min_size=1, max_size=6
+    ),
+    directions(),
+)
 def test_zero_size_padding_is_never_hit(points, direction):
     """Invalid zero-size rows, even exactly on the ray or at its origin, are ignored."""
     origin = np.array([0.0, 0.0, 5.0], np.float32)
     pts = np.asarray(points, np.float32)
     pts = np.concatenate([pts, origin[None], origin[None] + 3 * direction[None]])
     n = len(pts)
-    scene = make_scene(pts, np.zeros((n, 3)), pts[:, :2], np.zeros(n), np.zeros(n),
-                       box_valid=np.zeros(n, bool), cyl_valid=np.zeros(n, bool))
-    d = float(cast_rays(scene, origin, direction[None], MAX_RANGE,
-                                broad_phase=False)[0])
+    scene = make_scene(
+        pts,
+        np.zeros((n, 3)),
+        pts[:, :2],
+        np.zeros(n),
+        np.zeros(n),
+        box_valid=np.zeros(n, bool),
+        cyl_valid=np.zeros(n, bool),
+    )
+    d = float(
+        cast_rays(scene, origin, direction[None], MAX_RANGE, broad_phase=False)[0]
+    )
     expect = origin[2] / -direction[2] if direction[2] < 0 else MAX_RANGE
     assert d == pytest.approx(min(expect, MAX_RANGE), rel=1e-6)
 
@@ -333,8 +423,9 @@ def test_never_nan_or_inf(seed, dirs):
     rng = np.random.default_rng(seed)
     scene = random_scene(rng, kb=6, kc=6, extent=10.0)
     # Any origin: inside, outside, on faces (integers), below ground.
-    origins = np.concatenate([rng.uniform(-12, 12, (4, 3)),
-                              rng.integers(-6, 12, (4, 3))]).astype(np.float32)
+    origins = np.concatenate(
+        [rng.uniform(-12, 12, (4, 3)), rng.integers(-6, 12, (4, 3))]
+    ).astype(np.float32)
     d, _ = cast(scene, origins, np.asarray(dirs), MAX_RANGE, broad_phase=False)
     d = np.asarray(d)
     assert np.all(np.isfinite(d)) and np.all((d >= 0) & (d <= MAX_RANGE))
@@ -349,12 +440,23 @@ def test_exact_axes_and_zero_components_never_nan():
     dirs = np.concatenate([dirs, np.zeros((1, 3), np.float32)])  # even a zero vector
     origins = np.array([[0, 0, 5], [1, 1, 1], [0, 0, 0], [3, -2, 0.5]], np.float32)
     for bp in (True, False):
-        d = np.asarray(cast_rays(scene, origins, dirs, MAX_RANGE, broad_phase=bp,
-                                         max_boxes=4, max_cylinders=4))
+        d = np.asarray(
+            cast_rays(
+                scene,
+                origins,
+                dirs,
+                MAX_RANGE,
+                broad_phase=bp,
+                max_boxes=4,
+                max_cylinders=4,
+                **FORCE,
+            )
+        )
         assert np.all(np.isfinite(d)) and np.all((d >= 0) & (d <= MAX_RANGE))
 
 
 # ------------------------------------------------------ broad phase vs brute force
+
 
 def pad_scene(scene: scenes.Scene, kb: int, kc: int) -> scenes.Scene:
     """Pads with invalid zero-size rows to capacities ``kb``, ``kc`` (one compile)."""
@@ -363,10 +465,14 @@ def pad_scene(scene: scenes.Scene, kb: int, kc: int) -> scenes.Scene:
         return jnp.concatenate([x, jnp.zeros((k - x.shape[0], *x.shape[1:]), x.dtype)])
 
     return scene.replace(
-        box_center=pad(scene.box_center, kb), box_half=pad(scene.box_half, kb),
-        box_valid=pad(scene.box_valid, kb), cyl_center=pad(scene.cyl_center, kc),
-        cyl_radius=pad(scene.cyl_radius, kc), cyl_height=pad(scene.cyl_height, kc),
-        cyl_valid=pad(scene.cyl_valid, kc))
+        box_center=pad(scene.box_center, kb),
+        box_half=pad(scene.box_half, kb),
+        box_valid=pad(scene.box_valid, kb),
+        cyl_center=pad(scene.cyl_center, kc),
+        cyl_radius=pad(scene.cyl_radius, kc),
+        cyl_height=pad(scene.cyl_height, kc),
+        cyl_valid=pad(scene.cyl_valid, kc),
+    )
 
 
 @pytest.fixture(scope="module")
@@ -390,11 +496,16 @@ def test_broad_phase_equals_brute_force_on_presets(name, padded_presets):
     heading = jnp.asarray(np.c_[np.cos(ang), np.sin(ang), np.zeros(n)], jnp.float32)
     pos = jnp.asarray(pos, jnp.float32)
     m = 24  # depth layout: 24 positions x 2304 rays
-    layouts = [(pos, sensors.sensor_directions(heading), cfg.range),
-               (pos[:m], sensors.camera_directions(heading[:m], cfg).reshape(m, -1, 3),
-                cfg.depth_ray_range)]
+    layouts = [
+        (pos, sensors.sensor_directions(heading), cfg.range),
+        (
+            pos[:m],
+            sensors.camera_directions(heading[:m], cfg).reshape(m, -1, 3),
+            cfg.depth_ray_range,
+        ),
+    ]
     for pos, dirs, max_range in layouts:
-        fast, overflow = cast(scene, pos, dirs, max_range)
+        fast, overflow = cast(scene, pos, dirs, max_range, **FORCE)
         slow, _ = cast(scene, pos, dirs, max_range, broad_phase=False)
         assert not np.any(np.asarray(overflow))
         np.testing.assert_array_equal(np.asarray(fast), np.asarray(slow))
@@ -405,14 +516,32 @@ def test_overflow_flag_when_capacity_too_small():
     rng = np.random.default_rng(2)
     scene = random_scene(rng, kb=20, kc=20, extent=5.0)
     origin = np.array([0.0, 0.0, 30.0], np.float32)
-    _, overflow = cast(scene, origin, unit([[0, 0, -1]]), 60.0, max_boxes=4,
-                       max_cylinders=4)
+    _, overflow = cast(
+        scene, origin, unit([[0, 0, -1]]), 60.0, **FORCE, max_boxes=4, max_cylinders=4
+    )
     assert bool(overflow)
     _, overflow = cast(scene, origin, unit([[0, 0, -1]]), 60.0, broad_phase=False)
     assert not bool(overflow)
 
 
+def test_few_rays_skip_the_broad_phase():
+    """Below BROAD_PHASE_MIN_RAYS rays per origin the default casts by brute force: the
+    same answers, and no overflow even with a capacity far too small."""
+    rng = np.random.default_rng(6)
+    scene = random_scene(rng, kb=20, kc=20, extent=8.0)
+    origins = random_origins(rng, scene, 16, extent=8.0)
+    few = unit(rng.normal(size=(16, raycast.BROAD_PHASE_MIN_RAYS - 1, 3)))
+    auto, overflow = cast(scene, origins, few, 40.0, max_boxes=2, max_cylinders=2)
+    brute, _ = cast(scene, origins, few, 40.0, broad_phase=False)
+    np.testing.assert_array_equal(np.asarray(auto), np.asarray(brute))
+    assert not np.any(np.asarray(overflow))
+    many = unit(rng.normal(size=(16, raycast.BROAD_PHASE_MIN_RAYS, 3)))
+    _, overflow = cast(scene, origins, many, 40.0, max_boxes=2, max_cylinders=2)
+    assert np.all(np.asarray(overflow))
+
+
 # ------------------------------------------------------ batching, vmap, recompiles
+
 
 def test_broadcasting_and_vmap_equal_a_python_loop():
     rng = np.random.default_rng(4)
@@ -429,18 +558,25 @@ def test_broadcasting_and_vmap_equal_a_python_loop():
     assert (loop < MAX_RANGE).any()
     close(np.asarray(cast_rays(scene, origins, dirs, MAX_RANGE)), loop)
     vmapped = jax.jit(jax.vmap(raycast.cast_rays, (None, 0, 0, None)))(
-        scene, origins, dirs, MAX_RANGE)
+        scene, origins, dirs, MAX_RANGE
+    )
     close(np.asarray(vmapped), loop)
     # Shared directions [R, 3] for all origins; one origin with many direction sets;
     # and a 2-D batch [A, 1, 3] x [B, R, 3] -> [A, B, R].
-    close(np.asarray(cast_rays(scene, origins, dirs[0], MAX_RANGE)),
-          np.stack([one(o, dirs[0]) for o in origins]))
-    close(np.asarray(cast_rays(scene, origins[0], dirs, MAX_RANGE)),
-          np.stack([one(origins[0], d) for d in dirs]))
+    close(
+        np.asarray(cast_rays(scene, origins, dirs[0], MAX_RANGE)),
+        np.stack([one(o, dirs[0]) for o in origins]),
+    )
+    close(
+        np.asarray(cast_rays(scene, origins[0], dirs, MAX_RANGE)),
+        np.stack([one(origins[0], d) for d in dirs]),
+    )
     grid = cast_rays(scene, origins[:, None], dirs[:3], MAX_RANGE)
     assert grid.shape == (6, 3, 5)
-    close(np.asarray(grid),
-          np.stack([np.stack([one(o, d) for d in dirs[:3]]) for o in origins]))
+    close(
+        np.asarray(grid),
+        np.stack([np.stack([one(o, d) for d in dirs[:3]]) for o in origins]),
+    )
 
 
 def test_vmap_over_scenes_equals_loop():
@@ -451,7 +587,9 @@ def test_vmap_over_scenes_equals_loop():
     dirs = unit(rng.normal(size=(16, 3)) + [0, 0, -1.5])
 
     def f(s):
-        return raycast.cast_rays(s, origin, dirs, 60.0, max_boxes=4, max_cylinders=4)
+        return raycast.cast_rays(
+            s, origin, dirs, 60.0, max_boxes=4, max_cylinders=4, **FORCE
+        )
 
     out = jax.jit(jax.vmap(f))(stacked)
     loop = np.stack([np.asarray(jax.jit(f)(s)) for s in batch])
@@ -465,8 +603,9 @@ def test_shape_errors():
     with pytest.raises(ValueError, match="dirs"):
         raycast.cast_rays(scene, np.zeros(3), np.zeros(3), 1.0)
     with pytest.raises(ValueError, match="obstacle_loop"):
-        raycast.cast_rays(scene, np.zeros(3), np.zeros((1, 3)), 1.0,
-                          obstacle_loop="loop")
+        raycast.cast_rays(
+            scene, np.zeros(3), np.zeros((1, 3)), 1.0, obstacle_loop="loop"
+        )
 
 
 def test_second_call_does_not_recompile():

@@ -1,4 +1,4 @@
-"""Tests for uavjax.sensors: directions, depth raster and range readings in closed form."""
+"""Tests for uavjax.sensors: directions, depth raster, range readings (closed form)."""
 
 from __future__ import annotations
 
@@ -16,8 +16,9 @@ CFG = SensorConfig()
 HEADINGS_DEG = (0.0, 37.0, 90.0, 180.0, -135.0, 271.5)
 
 
-def make_scene(box_center=(), box_half=(), cyl_center=(), cyl_radius=(),
-               cyl_height=()) -> scenes.Scene:
+def make_scene(
+    box_center=(), box_half=(), cyl_center=(), cyl_radius=(), cyl_height=()
+) -> scenes.Scene:
     """A Scene from plain lists; an empty kind gets one invalid zero-size row."""
     f32 = np.float32
     bc = np.asarray(box_center, f32).reshape(-1, 3)
@@ -32,11 +33,20 @@ def make_scene(box_center=(), box_half=(), cyl_center=(), cyl_radius=(),
         cv = np.zeros(1, bool)
     z = jnp.float32(0.0)
     return scenes.Scene(
-        box_center=jnp.asarray(bc), box_half=jnp.asarray(bh), box_valid=jnp.asarray(bv),
-        cyl_center=jnp.asarray(cc), cyl_radius=jnp.asarray(cr),
-        cyl_height=jnp.asarray(ch), cyl_valid=jnp.asarray(cv), arena_half=z + 600,
-        ceiling=z + 120, start=jnp.zeros(3), target_distance=jnp.zeros(2),
-        target_height=jnp.zeros(2), target_clearance=z + 2)
+        box_center=jnp.asarray(bc),
+        box_half=jnp.asarray(bh),
+        box_valid=jnp.asarray(bv),
+        cyl_center=jnp.asarray(cc),
+        cyl_radius=jnp.asarray(cr),
+        cyl_height=jnp.asarray(ch),
+        cyl_valid=jnp.asarray(cv),
+        arena_half=z + 600,
+        ceiling=z + 120,
+        start=jnp.zeros(3),
+        target_distance=jnp.zeros(2),
+        target_height=jnp.zeros(2),
+        target_clearance=z + 2,
+    )
 
 
 def heading(deg: float) -> np.ndarray:
@@ -45,7 +55,7 @@ def heading(deg: float) -> np.ndarray:
 
 
 def yaw_pitch_deg(v: np.ndarray, heading_deg: float) -> tuple[np.ndarray, np.ndarray]:
-    """Yaw relative to the heading (counter-clockwise positive) and pitch, in degrees."""
+    """Yaw relative to the heading (counter-clockwise positive) and pitch, in °."""
     v = np.asarray(v, np.float64)
     yaw = np.degrees(np.arctan2(v[..., 1], v[..., 0])) - heading_deg
     yaw = (yaw + 180.0) % 360.0 - 180.0
@@ -59,6 +69,7 @@ depth = jax.jit(sensors.depth_raster, static_argnames="cfg")
 
 # ----------------------------------------------------------------------- directions
 
+
 @pytest.mark.parametrize("hdg", HEADINGS_DEG)
 def test_sensor_directions_closed_form(hdg):
     d = np.asarray(sensors.sensor_directions(heading(hdg)))
@@ -67,14 +78,15 @@ def test_sensor_directions_closed_form(hdg):
     yaw, pitch = yaw_pitch_deg(d, hdg)
     np.testing.assert_allclose(pitch, sensors.SENSOR_PITCH_DEG, atol=1e-3)
     not_vertical = np.abs(np.asarray(sensors.SENSOR_PITCH_DEG)) < 89
-    np.testing.assert_allclose(yaw[not_vertical],
-                               np.asarray(sensors.SENSOR_YAW_DEG)[not_vertical],
-                               atol=1e-3)
+    np.testing.assert_allclose(
+        yaw[not_vertical], np.asarray(sensors.SENSOR_YAW_DEG)[not_vertical], atol=1e-3
+    )
     # Closed form: cos θ (cos ψ f + sin ψ l) + sin θ up, with l = f turned +90°.
     f, left = heading(hdg), heading(hdg + 90.0)
     y, p = np.radians(sensors.SENSOR_YAW_DEG), np.radians(sensors.SENSOR_PITCH_DEG)
-    expect = (np.cos(p)[:, None] * (np.cos(y)[:, None] * f + np.sin(y)[:, None] * left)
-              + np.sin(p)[:, None] * np.array([0, 0, 1.0]))
+    expect = np.cos(p)[:, None] * (
+        np.cos(y)[:, None] * f + np.sin(y)[:, None] * left
+    ) + np.sin(p)[:, None] * np.array([0, 0, 1.0])
     np.testing.assert_allclose(d, expect, atol=1e-6)
     np.testing.assert_array_equal(d[sensors.DOWN], [0.0, 0.0, -1.0])
     np.testing.assert_allclose(d[sensors.FORWARD], f, atol=1e-7)
@@ -96,12 +108,15 @@ def test_directions_batch_and_degenerate_heading():
     batched = np.asarray(sensors.sensor_directions(hs))
     assert batched.shape == (len(HEADINGS_DEG), 12, 3)
     for i, h in enumerate(hs):
-        np.testing.assert_array_equal(batched[i],
-                                      np.asarray(sensors.sensor_directions(h)))
+        np.testing.assert_array_equal(
+            batched[i], np.asarray(sensors.sensor_directions(h))
+        )
     # A non-unit, tilted or zero heading is levelled and normalised, never NaN.
-    np.testing.assert_allclose(np.asarray(sensors.sensor_directions([3.0, 0.0, 2.0])),
-                               np.asarray(sensors.sensor_directions(heading(0.0))),
-                               atol=1e-7)
+    np.testing.assert_allclose(
+        np.asarray(sensors.sensor_directions([3.0, 0.0, 2.0])),
+        np.asarray(sensors.sensor_directions(heading(0.0))),
+        atol=1e-7,
+    )
     assert np.all(np.isfinite(np.asarray(sensors.sensor_directions(np.zeros(3)))))
 
 
@@ -137,6 +152,7 @@ def test_camera_grid_centre_and_corners(w, h, fov):
 
 # ----------------------------------------------------------------------- depth raster
 
+
 @pytest.mark.parametrize("axis,sign", [(0, 1), (0, -1), (1, 1), (1, -1)])
 def test_depth_wall_closed_form(axis, sign):
     """A wall 10 m ahead: planar depth is 10 m in every pixel → 10 / 20 = 0.5."""
@@ -163,8 +179,9 @@ def test_depth_ground_rows_and_sky():
     pix = 2 * math.tan(math.radians(CFG.depth_fov_deg) / 2) / w
     v = (np.arange(h // 2, h) + 0.5 - h / 2) * pix
     expect = np.minimum(5.0 / v, CFG.depth_max) / CFG.depth_max
-    np.testing.assert_allclose(img[h // 2:], np.repeat(expect[:, None], w, 1),
-                               atol=1e-5)
+    np.testing.assert_allclose(
+        img[h // 2 :], np.repeat(expect[:, None], w, 1), atol=1e-5
+    )
     assert np.all((img >= 0) & (img <= 1))
 
 
@@ -176,28 +193,34 @@ def test_depth_left_is_column_zero():
     img = np.asarray(depth(scene, pos, heading(0.0), CFG))
     seen = (img < 1.0).any(axis=0)
     w = img.shape[1]
-    assert seen[: w // 2].any() and not seen[w // 2:].any()
+    assert seen[: w // 2].any() and not seen[w // 2 :].any()
 
 
 def test_depth_inside_obstacle_is_zero_and_finite():
     scene = make_scene([[0.0, 0.0, 5.0]], [[2.0, 2.0, 5.0]])
-    img = np.asarray(depth(scene, np.array([0.0, 0.0, 5.0], np.float32),
-                           heading(10.0), CFG))
+    img = np.asarray(
+        depth(scene, np.array([0.0, 0.0, 5.0], np.float32), heading(10.0), CFG)
+    )
     np.testing.assert_array_equal(img, 0.0)
 
 
 # ---------------------------------------------------------------------- range sensors
 
+
 def test_range_readings_altitude_closed_form():
     """Empty scene at 10 m: d₁ = 10, pitch −θ reads 10 / sin θ, the rest read range."""
     scene = make_scene()
-    r, overflow = readings(scene, np.array([5.0, 5.0, 10.0], np.float32),
-                           heading(123.0), CFG)
+    r, overflow = readings(
+        scene, np.array([5.0, 5.0, 10.0], np.float32), heading(123.0), CFG
+    )
     r = np.asarray(r)
     assert not bool(overflow)
     assert r[sensors.DOWN] == pytest.approx(10.0, abs=1e-5)
-    np.testing.assert_allclose(r[1:3], [10 / math.sin(math.radians(60)),
-                                        10 / math.sin(math.radians(30))], atol=1e-4)
+    np.testing.assert_allclose(
+        r[1:3],
+        [10 / math.sin(math.radians(60)), 10 / math.sin(math.radians(30))],
+        atol=1e-4,
+    )
     np.testing.assert_array_equal(r[3:], CFG.range)
 
 
@@ -222,15 +245,17 @@ def test_noise_and_dropout_statistics():
     pos = np.array([0.0, 0.0, 10.0], np.float32)
     keys = jax.random.split(jax.random.key(0), 4000)
     noisy = SensorConfig(range_noise_std=0.5)
-    r = np.asarray(jax.vmap(lambda k: readings(scene, pos, heading(0.0), noisy, k)[0])(
-        keys))
+    r = np.asarray(
+        jax.vmap(lambda k: readings(scene, pos, heading(0.0), noisy, k)[0])(keys)
+    )
     fwd = r[:, sensors.FORWARD]
     assert fwd.mean() == pytest.approx(10.0, abs=0.05)
     assert fwd.std() == pytest.approx(0.5, rel=0.06)
     assert np.all((r >= 0) & (r <= noisy.range))
     dropping = SensorConfig(dropout_prob=0.2)
-    r = np.asarray(jax.vmap(lambda k: readings(scene, pos, heading(0.0), dropping,
-                                               k)[0])(keys))
+    r = np.asarray(
+        jax.vmap(lambda k: readings(scene, pos, heading(0.0), dropping, k)[0])(keys)
+    )
     dropped = r[:, [sensors.DOWN, sensors.FORWARD]] == dropping.range
     assert dropped.mean() == pytest.approx(0.2, abs=0.015)
     kept = r[~dropped[:, 1], sensors.FORWARD]
@@ -238,29 +263,43 @@ def test_noise_and_dropout_statistics():
     # No key, or a config without noise: exact readings.
     exact = np.asarray(readings(scene, pos, heading(0.0), CFG)[0])
     np.testing.assert_array_equal(
-        np.asarray(readings(scene, pos, heading(0.0), noisy)[0]), exact)
+        np.asarray(readings(scene, pos, heading(0.0), noisy)[0]), exact
+    )
     np.testing.assert_array_equal(
-        np.asarray(readings(scene, pos, heading(0.0), CFG, keys[0])[0]), exact)
+        np.asarray(readings(scene, pos, heading(0.0), CFG, keys[0])[0]), exact
+    )
     # Depth noise: std in metres of depth, then scaled; dropped pixels read 1.
-    cfg = SensorConfig(range_noise_std=0.5, dropout_prob=0.1, depth_width=16,
-                       depth_height=16)
-    img = np.asarray(jax.jit(sensors.depth_raster, static_argnames="cfg")(
-        make_scene([[10.5, 0.0, 50.0]], [[0.5, 100.0, 50.0]]),
-        np.array([0.0, 0.0, 50.0], np.float32), heading(0.0), cfg, keys[1]))
+    cfg = SensorConfig(
+        range_noise_std=0.5, dropout_prob=0.1, depth_width=16, depth_height=16
+    )
+    img = np.asarray(
+        jax.jit(sensors.depth_raster, static_argnames="cfg")(
+            make_scene([[10.5, 0.0, 50.0]], [[0.5, 100.0, 50.0]]),
+            np.array([0.0, 0.0, 50.0], np.float32),
+            heading(0.0),
+            cfg,
+            keys[1],
+        )
+    )
     assert np.all((img >= 0) & (img <= 1))
     assert (img == 1.0).mean() == pytest.approx(0.1, abs=0.05)
     assert img[img < 1].std() * cfg.depth_max == pytest.approx(0.5, rel=0.2)
 
 
 def test_vmap_over_envs_equals_loop():
-    scene = make_scene([[10.5, 0.0, 5.0]], [[0.5, 8.0, 5.0]], [[-6.0, 3.0]], [1.5],
-                       [9.0])
+    scene = make_scene(
+        [[10.5, 0.0, 5.0]], [[0.5, 8.0, 5.0]], [[-6.0, 3.0]], [1.5], [9.0]
+    )
     rng = np.random.default_rng(0)
     pos = np.c_[rng.uniform(-4, 4, (5, 2)), rng.uniform(1, 12, 5)].astype(np.float32)
     hs = np.stack([heading(a) for a in rng.uniform(0, 360, 5)])
     batched = jax.vmap(readings, (None, 0, 0, None))(scene, pos, hs, CFG)[0]
-    loop = np.stack([np.asarray(readings(scene, p, h, CFG)[0])
-                     for p, h in zip(pos, hs, strict=True)])
+    loop = np.stack(
+        [
+            np.asarray(readings(scene, p, h, CFG)[0])
+            for p, h in zip(pos, hs, strict=True)
+        ]
+    )
     np.testing.assert_allclose(np.asarray(batched), loop, rtol=1e-6, atol=1e-5)
 
 
@@ -274,4 +313,5 @@ def test_config_validation():
     with pytest.raises(config.ConfigError, match="range"):
         config.from_dict(SensorConfig, {"range": 0.0})
     assert CFG.depth_ray_range == pytest.approx(
-        20.0 * math.sqrt(1 + 2 * (1 - 1 / 48) ** 2))
+        20.0 * math.sqrt(1 + 2 * (1 - 1 / 48) ** 2)
+    )

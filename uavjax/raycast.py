@@ -1,4 +1,5 @@
-"""Analytic ray casting against a :class:`~uavjax.scenes.Scene`: boxes, cylinders, ground.
+"""Analytic ray casting against a :class:`~uavjax.scenes.Scene`: boxes, cylinders,
+ground.
 
 Pure, jittable and vmappable; static shapes; float32; finite inputs never give NaN.
 
@@ -22,7 +23,9 @@ Cost: with ``broad_phase=True`` (default) each origin keeps only its ``max_boxes
 ``max_cylinders`` nearest obstacles within ``max_range`` (:func:`uavjax.scenes.nearby`,
 O(Kb + Kc) per origin) and tests its R rays against those: O(R·M), not O(R·K).
 :func:`cast_rays_with_overflow` also returns ``overflow``, set when more obstacles lay
-within range than the capacity held, so the answer may differ from brute force.
+within range than the capacity held, so the answer may differ from brute force. For
+fewer than ``BROAD_PHASE_MIN_RAYS`` rays per origin (the 12 range sensors) brute force,
+O(R·K) with small R, is cheaper than the broad phase itself and is used instead.
 
 Layout (measured on CPU; see ``benchmarks/README.md``): the obstacles are visited by a
 ``lax.scan`` that carries the best distance ``[R]``, one obstacle a step (unrolled), with
@@ -46,11 +49,17 @@ _TINY = 1e-20
 #: Slabs are widened by this (m): with ``1 / _TINY`` a bound on a face plane maps to
 #: ``_EPS / _TINY`` = 1e8 m, beyond any range, instead of 0.
 _EPS = 1e-12
-#: A ray with squared horizontal component below this is vertical for cylinder sides; a
-#: side hit would lie beyond radius / 1e-6 m, far out of range.
+#: A ray whose squared horizontal component is below this counts as exactly vertical for
+#: cylinder sides: over a range L it drifts sideways by less than 1e-6 · L (3e-5 m at
+#: 30 m), and 1 / (dx² + dy²) stays finite.
 _VERTICAL = 1e-12
 #: Obstacles per unrolled ``lax.scan`` step (``obstacle_loop="scan"``).
 SCAN_UNROLL = 8
+#: With fewer rays per origin than this, ``broad_phase=True`` casts by brute force: the
+#: broad phase costs about as much per obstacle as 13–30 ray-obstacle tests (measured
+#: on CPU, 64–4096 boxes; benchmarks/README.md), so for the 12 range sensors brute force
+#: is faster at every scene size measured — and exact.
+BROAD_PHASE_MIN_RAYS = 32
 
 ObstacleLoop = Literal["scan", "broadcast"]
 
@@ -87,12 +96,23 @@ def _prepare(origin: jax.Array, dirs: jax.Array) -> _Rays:
     a = dx * dx + dy * dy
     vertical = a < _VERTICAL
     a = jnp.where(vertical, 1.0, a)
-    return _Rays(origin, dx, dy, dz, 1.0 / dx, 1.0 / dy, 1.0 / dz, 1.0 / a,
-                 jax.lax.rsqrt(a), vertical)
+    return _Rays(
+        origin,
+        dx,
+        dy,
+        dz,
+        1.0 / dx,
+        1.0 / dy,
+        1.0 / dz,
+        1.0 / a,
+        jax.lax.rsqrt(a),
+        vertical,
+    )
 
 
-def _box(rays: _Rays, best: jax.Array, lo: jax.Array, hi: jax.Array,
-         valid: jax.Array) -> jax.Array:
+def _box(
+    rays: _Rays, best: jax.Array, lo: jax.Array, hi: jax.Array, valid: jax.Array
+) -> jax.Array:
     """Updates ``best [R]`` with one box, given relative to the origin.
 
     Args:
@@ -102,17 +122,27 @@ def _box(rays: _Rays, best: jax.Array, lo: jax.Array, hi: jax.Array,
     """
     t_near = jnp.zeros_like(best)
     t_far = jnp.where(valid, best, -1.0)
-    for lo_k, hi_k, inv_k in ((lo[0], hi[0], rays.ix), (lo[1], hi[1], rays.iy),
-                              (lo[2], hi[2], rays.iz)):
+    for lo_k, hi_k, inv_k in (
+        (lo[0], hi[0], rays.ix),
+        (lo[1], hi[1], rays.iy),
+        (lo[2], hi[2], rays.iz),
+    ):
         a, b = lo_k * inv_k, hi_k * inv_k
         t_near = _max(t_near, _min(a, b))
         t_far = _min(t_far, _max(a, b))
     return jnp.where(t_near <= t_far, t_near, best)
 
 
-def _cylinder(rays: _Rays, best: jax.Array, rx: jax.Array, ry: jax.Array,
-              radius: jax.Array, z_lo: jax.Array, z_hi: jax.Array,
-              valid: jax.Array) -> jax.Array:
+def _cylinder(
+    rays: _Rays,
+    best: jax.Array,
+    rx: jax.Array,
+    ry: jax.Array,
+    radius: jax.Array,
+    z_lo: jax.Array,
+    z_hi: jax.Array,
+    valid: jax.Array,
+) -> jax.Array:
     """Updates ``best [R]`` with one vertical cylinder, given relative to the origin.
 
     Args:
@@ -146,9 +176,15 @@ def _ground(rays: _Rays, best: jax.Array) -> jax.Array:
     return jnp.where(z <= 0.0, 0.0, t)
 
 
-def _fold(step, rays: _Rays, best: jax.Array, rows: tuple[jax.Array, ...],
-          loop: ObstacleLoop, unroll: int) -> jax.Array:
-    """Applies ``step(rays, best, *row)`` for every obstacle row of ``rows`` (``[M, ...]``).
+def _fold(
+    step,
+    rays: _Rays,
+    best: jax.Array,
+    rows: tuple[jax.Array, ...],
+    loop: ObstacleLoop,
+    unroll: int,
+) -> jax.Array:
+    """Applies ``step(rays, best, *row)`` for each obstacle row of ``rows [M, ...]``.
 
     ``"scan"`` carries ``best`` through a ``lax.scan`` over rows; ``"broadcast"`` evaluates
     every obstacle at once (an ``[M, R]`` tensor) and takes the minimum.
@@ -157,46 +193,75 @@ def _fold(step, rays: _Rays, best: jax.Array, rows: tuple[jax.Array, ...],
         return best
     if loop == "broadcast":
         per_obstacle = jax.vmap(step, in_axes=(None, None) + (0,) * len(rows))(
-            rays, best, *rows)
+            rays, best, *rows
+        )
         return jnp.min(per_obstacle, axis=0)
 
     def body(carry, row):
         return step(rays, carry, *row), None
 
-    best, _ = jax.lax.scan(body, best, rows, unroll=max(1, min(unroll, rows[0].shape[0])))
+    best, _ = jax.lax.scan(
+        body, best, rows, unroll=max(1, min(unroll, rows[0].shape[0]))
+    )
     return best
 
 
-def _cast_single(scene: Scene, origin: jax.Array, dirs: jax.Array, max_range,
-                 broad_phase: bool, max_boxes: int, max_cylinders: int,
-                 loop: ObstacleLoop, unroll: int) -> tuple[jax.Array, jax.Array]:
-    """Single-origin core: ``origin [3]``, ``dirs [R, 3]`` → (``[R]``, overflow ``[]``)."""
+def _cast_single(
+    scene: Scene,
+    origin: jax.Array,
+    dirs: jax.Array,
+    max_range,
+    broad_phase: bool,
+    max_boxes: int,
+    max_cylinders: int,
+    min_rays: int,
+    loop: ObstacleLoop,
+    unroll: int,
+) -> tuple[jax.Array, jax.Array]:
+    """Single-origin core: ``origin [3]``, ``dirs [R, 3]`` → (``[R]``, overflow)."""
     origin = jnp.asarray(origin, jnp.float32)
     dirs = jnp.asarray(dirs, jnp.float32)
     max_range = jnp.asarray(max_range, jnp.float32)
-    # The broad phase only where it can drop something: a scene within capacity is exact.
-    if broad_phase and (scene.num_boxes > max_boxes
-                        or scene.num_cylinders > max_cylinders):
-        scene, overflow = scenes_lib.nearby(scene, origin, max_range, max_boxes,
-                                            max_cylinders)
+    # The broad phase only where it can pay (static shapes decide): a scene within
+    # capacity is exact as it is, and for few rays brute force is cheaper (see
+    # BROAD_PHASE_MIN_RAYS).
+    if (
+        broad_phase
+        and dirs.shape[0] >= min_rays
+        and (scene.num_boxes > max_boxes or scene.num_cylinders > max_cylinders)
+    ):
+        scene, overflow = scenes_lib.nearby(
+            scene, origin, max_range, max_boxes, max_cylinders
+        )
     else:
         overflow = jnp.zeros((), bool)
     rays = _prepare(origin, dirs)
     best = _ground(rays, jnp.broadcast_to(max_range, dirs.shape[:1]))
     rel = scene.box_center - origin
-    best = _fold(_box, rays, best, ((rel - scene.box_half) - _EPS,
-                                    (rel + scene.box_half) + _EPS, scene.box_valid),
-                 loop, unroll)
+    best = _fold(
+        _box,
+        rays,
+        best,
+        ((rel - scene.box_half) - _EPS, (rel + scene.box_half) + _EPS, scene.box_valid),
+        loop,
+        unroll,
+    )
     rxy = origin[:2] - scene.cyl_center
     z_lo = jnp.broadcast_to(-origin[2] - _EPS, scene.cyl_height.shape)
     z_hi = (scene.cyl_height - origin[2]) + _EPS
-    best = _fold(_cylinder, rays, best, (rxy[:, 0], rxy[:, 1], scene.cyl_radius, z_lo,
-                                         z_hi, scene.cyl_valid), loop, unroll)
+    best = _fold(
+        _cylinder,
+        rays,
+        best,
+        (rxy[:, 0], rxy[:, 1], scene.cyl_radius, z_lo, z_hi, scene.cyl_valid),
+        loop,
+        unroll,
+    )
     return best, overflow
 
 
 def _vmap_leading(fn, origins: jax.Array, dirs: jax.Array):
-    """Maps ``fn(origin [3], dirs [R, 3]) -> ([R], [])`` over the broadcast leading dims.
+    """Maps ``fn(origin [3], dirs [R, 3]) -> ([R], [])`` over the leading dims.
 
     The one place that batches the single-origin core. An argument is mapped only along
     the leading dims it has (size > 1) and passed unmapped along the others, so one
@@ -220,10 +285,18 @@ def _vmap_leading(fn, origins: jax.Array, dirs: jax.Array):
 
 
 def cast_rays_with_overflow(
-        scene: Scene, origins: jax.Array, dirs: jax.Array,
-        max_range: float | jax.Array, *, broad_phase: bool = True, max_boxes: int = 16,
-        max_cylinders: int = 16, obstacle_loop: ObstacleLoop = "scan",
-        unroll: int = SCAN_UNROLL) -> tuple[jax.Array, jax.Array]:
+    scene: Scene,
+    origins: jax.Array,
+    dirs: jax.Array,
+    max_range: float | jax.Array,
+    *,
+    broad_phase: bool = True,
+    max_boxes: int = 16,
+    max_cylinders: int = 16,
+    broad_phase_min_rays: int = BROAD_PHASE_MIN_RAYS,
+    obstacle_loop: ObstacleLoop = "scan",
+    unroll: int = SCAN_UNROLL,
+) -> tuple[jax.Array, jax.Array]:
     """Ray distances and the broad-phase overflow flag.
 
     Args:
@@ -235,8 +308,11 @@ def cast_rays_with_overflow(
       max_range: ``[]`` range (m): distances are clipped to it, and the broad phase keeps
         the obstacles within it.
       broad_phase: keep only the nearest obstacles of each origin (module doc); False is
-        brute force over every obstacle.
+        brute force over every obstacle. It is also skipped (static decision) where it
+        cannot pay: a scene within capacity, or fewer than ``broad_phase_min_rays``
+        rays per origin.
       max_boxes, max_cylinders: broad-phase capacities (static).
+      broad_phase_min_rays: see ``BROAD_PHASE_MIN_RAYS``; 0 always uses it.
       obstacle_loop: ``"scan"`` (default, fastest measured) or ``"broadcast"``.
       unroll: obstacles per unrolled scan step.
 
@@ -247,26 +323,52 @@ def cast_rays_with_overflow(
     """
     origins = jnp.asarray(origins, jnp.float32)
     dirs = jnp.asarray(dirs, jnp.float32)
-    if origins.ndim < 1 or origins.shape[-1] != 3 or dirs.ndim < 2 or \
-            dirs.shape[-1] != 3:
-        raise ValueError(f"cast_rays: expected origins [..., 3] and dirs [..., R, 3], "
-                         f"got {origins.shape} and {dirs.shape}")
+    if (
+        origins.ndim < 1
+        or origins.shape[-1] != 3
+        or dirs.ndim < 2
+        or dirs.shape[-1] != 3
+    ):
+        raise ValueError(
+            f"cast_rays: expected origins [..., 3] and dirs [..., R, 3], "
+            f"got {origins.shape} and {dirs.shape}"
+        )
     if obstacle_loop not in ("scan", "broadcast"):
-        raise ValueError(f"cast_rays: obstacle_loop must be 'scan' or 'broadcast', got "
-                         f"{obstacle_loop!r}")
+        raise ValueError(
+            f"cast_rays: obstacle_loop must be 'scan' or 'broadcast', got "
+            f"{obstacle_loop!r}"
+        )
 
     def core(o, d):
-        return _cast_single(scene, o, d, max_range, broad_phase, max_boxes,
-                            max_cylinders, obstacle_loop, unroll)
+        return _cast_single(
+            scene,
+            o,
+            d,
+            max_range,
+            broad_phase,
+            max_boxes,
+            max_cylinders,
+            broad_phase_min_rays,
+            obstacle_loop,
+            unroll,
+        )
 
     return _vmap_leading(core, origins, dirs)
 
 
-def cast_rays(scene: Scene, origins: jax.Array, dirs: jax.Array,
-              max_range: float | jax.Array, *, broad_phase: bool = True,
-              max_boxes: int = 16, max_cylinders: int = 16,
-              obstacle_loop: ObstacleLoop = "scan",
-              unroll: int = SCAN_UNROLL) -> jax.Array:
+def cast_rays(
+    scene: Scene,
+    origins: jax.Array,
+    dirs: jax.Array,
+    max_range: float | jax.Array,
+    *,
+    broad_phase: bool = True,
+    max_boxes: int = 16,
+    max_cylinders: int = 16,
+    broad_phase_min_rays: int = BROAD_PHASE_MIN_RAYS,
+    obstacle_loop: ObstacleLoop = "scan",
+    unroll: int = SCAN_UNROLL,
+) -> jax.Array:
     """Distances ``[..., R]`` along unit ``dirs [..., R, 3]`` from ``origins [..., 3]``.
 
     Clipped to ``max_range``; 0 when an origin is inside an obstacle or below ground.
@@ -274,6 +376,15 @@ def cast_rays(scene: Scene, origins: jax.Array, dirs: jax.Array,
     overflow flag.
     """
     dist, _ = cast_rays_with_overflow(
-        scene, origins, dirs, max_range, broad_phase=broad_phase, max_boxes=max_boxes,
-        max_cylinders=max_cylinders, obstacle_loop=obstacle_loop, unroll=unroll)
+        scene,
+        origins,
+        dirs,
+        max_range,
+        broad_phase=broad_phase,
+        max_boxes=max_boxes,
+        max_cylinders=max_cylinders,
+        broad_phase_min_rays=broad_phase_min_rays,
+        obstacle_loop=obstacle_loop,
+        unroll=unroll,
+    )
     return dist

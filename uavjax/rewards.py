@@ -4,10 +4,16 @@ Sparse: arrival +σ, collision η, out of range η. Non-sparse per step: yaw pen
 wander penalty (eq. 4–5), height penalty (eq. 6); in the avoidance state the yaw penalty is
 replaced by the secondary-target reward r_sec (eq. 8–9).
 
-The default ``kind: paper`` is exactly these terms. ``kind: progress`` adds a potential-based
-shaping term F = γ·Φ(s′) − Φ(s) with Φ = −distance / scale, which leaves the optimal policy
-unchanged (Ng et al., 1999); it exists because, summed over a long episode, the per-step
-penalties can exceed the collision penalty, so an agent may learn that crashing early pays.
+The default ``kind: paper`` is exactly these terms. ``kind: progress`` adds a
+potential-based shaping term F = γ_s·Φ(s′) − Φ(s) with Φ = −distance / scale (Ng et al.,
+1999); it exists because the paper's terms are all penalties but the arrival reward, so
+an agent may learn that crashing early pays.
+
+``progress_gamma`` (γ_s) defaults to 1, i.e. F = (d − d′) / scale, the distance gained.
+With γ_s equal to the agent's γ = 0.98 the shaping is exactly policy-invariant in the
+infinite-horizon limit, but each step also pays (1 − γ)·d / scale for merely being far
+away; measured on an empty arena, TD3 then learned to fly away from the target
+(ma-reward 170, 100 % out of range), while with γ_s = 1 it reached every target.
 """
 
 from __future__ import annotations
@@ -44,7 +50,7 @@ class RewardConfig:
     sec_mu2: float = bounded(0.15, doc="μ₂ of r_sec")
     progress_scale: float = bounded(10.0, 0.0, lo_open=True,
                                     doc="Φ = −distance / scale (m), kind progress")
-    progress_gamma: float = bounded(0.98, 0.0, 1.0, doc="γ of the shaping term")
+    progress_gamma: float = bounded(1.0, 0.0, 1.0, doc="γ_s of the shaping term")
 
 
 def yaw_penalty(yaw_deg: jax.Array, cfg: RewardConfig) -> jax.Array:

@@ -7,13 +7,10 @@ Sensors are mounted in the heading frame, levelled: *forward* is the horizontal 
 
 Range sensors, in this fixed order (``SENSOR_YAW_DEG``, ``SENSOR_PITCH_DEG``):
 
-====== ======= ========= ===========================================
-index  yaw (°) pitch (°)
-====== ======= ========= ===========================================
-0      0       −90       d₁, straight down (``DOWN``)
-1–4    0       −60, −30, +30, +60
-5–11   −90, −60, −30, 0, 30, 60, 90   0   horizontal (``HORIZONTAL``)
-====== ======= ========= ===========================================
+* 0: d₁, straight down (yaw 0, pitch −90°), ``DOWN``;
+* 1–4: yaw 0 at pitch −60, −30, +30, +60°;
+* 5–11: the 7 horizontal sensors (pitch 0) at yaw −90, −60, −30, 0, 30, 60, 90°
+  (``HORIZONTAL``, yaws ``HORIZONTAL_YAW_DEG``; 8 looks straight ahead, ``FORWARD``).
 
 Depth camera: pinhole looking along the heading, ``depth_fov_deg`` horizontal field of
 view, square pixels; row 0 is the top of the image and column 0 the left. A pixel holds
@@ -60,29 +57,34 @@ class SensorConfig:
     range: float = bounded(30.0, 0.0, lo_open=True, doc="range-sensor range (m)")
     depth_width: int = bounded(48, 1, 1024, doc="depth image width (pixels)")
     depth_height: int = bounded(48, 1, 1024, doc="depth image height (pixels)")
-    depth_fov_deg: float = bounded(90.0, 1.0, 170.0,
-                                   doc="horizontal field of view (°); square pixels")
-    depth_max: float = bounded(20.0, 0.0, lo_open=True,
-                               doc="depth is clipped here and divided by it (m)")
+    depth_fov_deg: float = bounded(
+        90.0, 1.0, 170.0, doc="horizontal field of view (°); square pixels"
+    )
+    depth_max: float = bounded(
+        20.0, 0.0, lo_open=True, doc="depth is clipped here and divided by it (m)"
+    )
     range_noise_std: float = bounded(0.0, 0.0, doc="Gaussian reading noise std (m)")
-    dropout_prob: float = bounded(0.0, 0.0, 1.0,
-                                  doc="chance a reading drops out (reads max range)")
+    dropout_prob: float = bounded(
+        0.0, 0.0, 1.0, doc="chance a reading drops out (reads max range)"
+    )
     max_boxes: int = bounded(16, 1, 65536, doc="broad-phase box capacity per UAV")
-    max_cylinders: int = bounded(16, 1, 65536,
-                                 doc="broad-phase cylinder capacity per UAV")
+    max_cylinders: int = bounded(
+        16, 1, 65536, doc="broad-phase cylinder capacity per UAV"
+    )
     broad_phase: bool = bounded(True, doc="False: brute force over all obstacles")
 
     @property
     def depth_ray_range(self) -> float:
-        """Length of the longest camera ray (corner pixel) reaching ``depth_max`` (m)."""
+        """Length (m) of the longest camera ray (a corner) reaching ``depth_max``."""
         return self.depth_max / float(_camera_local(self)[1].min())
 
 
 def _local_directions(yaw_deg, pitch_deg) -> np.ndarray:
-    """Heading-frame unit vectors (forward, left, up) ``[n, 3]`` for angles in degrees."""
+    """Heading-frame unit vectors (forward, left, up) ``[n, 3]``; angles in °."""
     yaw, pitch = np.deg2rad(yaw_deg), np.deg2rad(pitch_deg)
-    v = np.stack([np.cos(pitch) * np.cos(yaw), np.cos(pitch) * np.sin(yaw),
-                  np.sin(pitch)], -1)
+    v = np.stack(
+        [np.cos(pitch) * np.cos(yaw), np.cos(pitch) * np.sin(yaw), np.sin(pitch)], -1
+    )
     # Exact zeros (e.g. straight down is exactly (0, 0, -1)) instead of 6e-17.
     v[np.abs(v) < 1e-12] = 0.0
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
@@ -118,7 +120,7 @@ def _to_world(local: np.ndarray, heading: jax.Array) -> jax.Array:
 
 
 def sensor_directions(heading: jax.Array) -> jax.Array:
-    """World unit directions of the 12 range sensors: ``heading [..., 3]`` → ``[..., 12, 3]``.
+    """Unit directions of the 12 range sensors: ``heading [..., 3]`` → ``[..., 12, 3]``.
 
     Order as in ``SENSOR_YAW_DEG`` / ``SENSOR_PITCH_DEG`` (module doc).
     """
@@ -126,7 +128,7 @@ def sensor_directions(heading: jax.Array) -> jax.Array:
 
 
 def _camera_local(cfg: SensorConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Pinhole rays in the heading frame ``[H·W, 3]`` (unit) and their forward cosines."""
+    """Unit pinhole rays in the heading frame ``[H·W, 3]`` and their forward cosines."""
     w, h = cfg.depth_width, cfg.depth_height
     focal = (w / 2) / math.tan(math.radians(cfg.depth_fov_deg) / 2)  # pixels
     # Pixel centres; column 0 on the left (+left), row 0 at the top (+up).
@@ -148,8 +150,9 @@ def camera_directions(heading: jax.Array, cfg: SensorConfig) -> jax.Array:
     return dirs.reshape(*dirs.shape[:-2], cfg.depth_height, cfg.depth_width, 3)
 
 
-def _corrupt(reading: jax.Array, max_value: float, cfg: SensorConfig,
-             key: jax.Array | None) -> jax.Array:
+def _corrupt(
+    reading: jax.Array, max_value: float, cfg: SensorConfig, key: jax.Array | None
+) -> jax.Array:
     """Gaussian noise (clipped to [0, max]) and dropouts (read ``max_value``)."""
     if key is None or (cfg.range_noise_std == 0.0 and cfg.dropout_prob == 0.0):
         return reading
@@ -163,9 +166,13 @@ def _corrupt(reading: jax.Array, max_value: float, cfg: SensorConfig,
     return reading
 
 
-def range_readings(scene: Scene, position: jax.Array, heading: jax.Array,
-                   cfg: SensorConfig,
-                   key: jax.Array | None = None) -> tuple[jax.Array, jax.Array]:
+def range_readings(
+    scene: Scene,
+    position: jax.Array,
+    heading: jax.Array,
+    cfg: SensorConfig,
+    key: jax.Array | None = None,
+) -> tuple[jax.Array, jax.Array]:
     """The 12 range readings and the broad-phase overflow flag.
 
     Args:
@@ -178,19 +185,30 @@ def range_readings(scene: Scene, position: jax.Array, heading: jax.Array,
     Returns:
       ``(readings [12], overflow [])``: distances in [0, ``cfg.range``] in the order of
       ``SENSOR_YAW_DEG`` (index 0 is d₁, straight down), and whether the broad phase
-      dropped an obstacle within range.
+      dropped an obstacle within range. With the default
+      ``raycast.BROAD_PHASE_MIN_RAYS`` (32 > 12) the sensors are cast by brute force,
+      which is faster here and exact, so ``overflow`` is then always False.
     """
     dirs = sensor_directions(heading)
     dist, overflow = raycast.cast_rays_with_overflow(
-        scene, position, dirs, cfg.range, broad_phase=cfg.broad_phase,
-        max_boxes=cfg.max_boxes, max_cylinders=cfg.max_cylinders)
+        scene,
+        position,
+        dirs,
+        cfg.range,
+        broad_phase=cfg.broad_phase,
+        max_boxes=cfg.max_boxes,
+        max_cylinders=cfg.max_cylinders,
+    )
     return _corrupt(dist, cfg.range, cfg, key), overflow
 
 
 def depth_raster_with_overflow(
-        scene: Scene, position: jax.Array, heading: jax.Array,
-        cfg: SensorConfig,
-        key: jax.Array | None = None) -> tuple[jax.Array, jax.Array]:
+    scene: Scene,
+    position: jax.Array,
+    heading: jax.Array,
+    cfg: SensorConfig,
+    key: jax.Array | None = None,
+) -> tuple[jax.Array, jax.Array]:
     """Depth image ``[H, W]`` in [0, 1] and the broad-phase overflow flag ``[]``.
 
     See :func:`depth_raster`.
@@ -199,16 +217,26 @@ def depth_raster_with_overflow(
     dirs = _to_world(local, heading)
     # A corner ray travels depth_max / cos before its planar depth reaches depth_max.
     dist, overflow = raycast.cast_rays_with_overflow(
-        scene, position, dirs, cfg.depth_ray_range, broad_phase=cfg.broad_phase,
-        max_boxes=cfg.max_boxes, max_cylinders=cfg.max_cylinders)
+        scene,
+        position,
+        dirs,
+        cfg.depth_ray_range,
+        broad_phase=cfg.broad_phase,
+        max_boxes=cfg.max_boxes,
+        max_cylinders=cfg.max_cylinders,
+    )
     planar = jnp.minimum(dist * jnp.asarray(cos, jnp.float32), cfg.depth_max)
     planar = _corrupt(planar, cfg.depth_max, cfg, key)
     return (planar / cfg.depth_max).reshape(cfg.depth_height, cfg.depth_width), overflow
 
 
-def depth_raster(scene: Scene, position: jax.Array, heading: jax.Array,
-                 cfg: SensorConfig,
-                 key: jax.Array | None = None) -> jax.Array:
+def depth_raster(
+    scene: Scene,
+    position: jax.Array,
+    heading: jax.Array,
+    cfg: SensorConfig,
+    key: jax.Array | None = None,
+) -> jax.Array:
     """Forward depth image ``[H, W]`` in [0, 1] (row 0 top, column 0 left).
 
     Planar depth (along the optical axis = heading) clipped at ``cfg.depth_max`` and
