@@ -15,6 +15,7 @@ import os
 import platform
 import re
 import statistics
+import subprocess
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -42,6 +43,25 @@ def _version(dist: str) -> str:
         return "absent"
 
 
+def _git_state() -> dict[str, Any]:
+    """The commit benchmarked and the library files that differ from it (if any)."""
+    root = Path(__file__).resolve().parent.parent
+
+    def git(*args: str) -> str:
+        try:
+            return subprocess.run(
+                ["git", *args], cwd=root, capture_output=True, text=True, timeout=10
+            ).stdout.strip()
+        except (OSError, subprocess.SubprocessError):
+            return ""
+
+    changed = git("status", "--porcelain", "--", "uavjax", "configs")
+    return {
+        "git_commit": git("rev-parse", "--short", "HEAD") or None,
+        "git_uncommitted": [line[3:] for line in changed.splitlines()],
+    }
+
+
 def environment() -> dict[str, Any]:
     """Device, library versions, host and load: what a result table must name."""
     dev = jax.devices()[0]
@@ -65,6 +85,7 @@ def environment() -> dict[str, Any]:
         "x64": bool(jax.config.jax_enable_x64),
         "load_average_1_5_15": list(load) if load else None,
         "argv": sys.argv[1:],
+        **_git_state(),
     }
 
 
@@ -80,6 +101,11 @@ def print_environment(title: str) -> dict[str, Any]:
         f"# jax {env['jax']}, jaxlib {env['jaxlib']}, mujoco {env['mujoco']}, "
         f"mujoco-mjx {env['mujoco_mjx']}, flax {env['flax']}, optax {env['optax']}, "
         f"python {env['python']}, {env['date']}"
+    )
+    dirty = env["git_uncommitted"]
+    print(
+        f"# uavjax at {env['git_commit']}"
+        + (f" + uncommitted {', '.join(dirty)}" if dirty else "")
     )
     return env
 

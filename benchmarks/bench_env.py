@@ -48,6 +48,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common as common  # noqa: E402
 
 from uavjax import env as env_lib  # noqa: E402
+from uavjax import raycast  # noqa: E402
 from uavjax import sensors as sensors_lib  # noqa: E402
 from uavjax.avoidance import expert_says_avoid  # noqa: E402
 from uavjax.collision import swept_sphere  # noqa: E402
@@ -239,6 +240,14 @@ def pieces(env, dyn, state, args) -> list[dict[str, Any]]:
 
     range_reach = jnp.full((n,), sc.range)
     kb, kc = scene.num_boxes, scene.num_cylinders
+    # How the library casts R rays per origin (the broad phase needs enough rays).
+    min_rays = getattr(raycast, "BROAD_PHASE_MIN_RAYS", 0)
+
+    def casting(rays: int) -> str:
+        if sc.broad_phase and rays >= min_rays and (kb > mb or kc > mc):
+            return f"{rays} rays: broad phase + scan over {mb + mc} obstacles"
+        return f"{rays} rays: brute force over all {kb + kc} obstacles"
+
     table = [
         ("bare mjx.step x substeps", "physics only: the reference", bare, (data,)),
         (
@@ -261,11 +270,18 @@ def pieces(env, dyn, state, args) -> list[dict[str, Any]]:
         ),
         (
             "range_readings",
-            "12 rays: broad phase + scan over 32 obstacles",
+            casting(sensors_lib.NUM_RANGE_SENSORS),
             jax.vmap(lambda p, h, k: sensors_lib.range_readings(scene, p, h, sc, k)),
             (p0, heading, keys),
         ),
-        ("  its broad phase", "nearby(), reach 30 m", broad, (p0, range_reach)),
+        (
+            "  nearby() at 30 m",
+            "the broad phase the range sensors would use"
+            if min_rays > sensors_lib.NUM_RANGE_SENSORS
+            else "their broad phase",
+            broad,
+            (p0, range_reach),
+        ),
         (
             "  lax.top_k alone",
             f"[N, {kb}] -> {min(mb, kb)} and [N, {kc}] -> {min(mc, kc)}",
@@ -286,7 +302,7 @@ def pieces(env, dyn, state, args) -> list[dict[str, Any]]:
         ),
         (
             "expert_says_avoid",
-            "2 rays, broad phase 40 m (only with avoidance=expert)",
+            "2 origins x " + casting(1) + ", 40 m (only with avoidance=expert)",
             jax.vmap(lambda p, t: expert_says_avoid(scene, p, t, ac)),
             (p0, sim.target),
         ),
@@ -296,7 +312,7 @@ def pieces(env, dyn, state, args) -> list[dict[str, Any]]:
             6,
             (
                 "depth_raster",
-                "H x W rays: broad phase + scan over 32 obstacles",
+                casting(sc.depth_height * sc.depth_width),
                 jax.vmap(lambda p, h, k: sensors_lib.depth_raster(scene, p, h, sc, k)),
                 (p0, heading, keys),
             ),

@@ -200,3 +200,19 @@ def test_random_and_adversarial_actions_stay_finite():
     s, (obs_ok, rew_ok, nonfinite) = run(s, jax.random.key(1))
     assert bool(jnp.all(obs_ok)) and bool(jnp.all(rew_ok))
     assert int(nonfinite[0]) == 2  # rows 0 and 1 hold NaN / inf
+
+
+@pytest.mark.parametrize("fields, key", [
+    ({"rewards": {"kind": "nice"}}, "rewards.kind: 'nice' is not one of"),
+    ({"bogus": 1}, "bogus: unknown key"),
+    ({"max_steps": 0}, "max_steps: must be >= 1"),
+    ({"sensors": {"range": "far"}}, "sensors.range: expected a number"),
+    ({"dynamics": {"physics_dt": 0.3}}, "dynamics.physics_dt: control_dt=0.5 is not"),
+    ({"avoidance": {"threshold": 2}}, "avoidance.threshold: must be <= 1.0"),
+])
+def test_bad_env_config_is_one_line_error(fields, key):
+    from uavjax.config import ConfigError
+
+    with pytest.raises(ConfigError) as e:
+        make_env("urban", **fields)
+    assert str(e.value).startswith(key) and "\n" not in str(e.value), str(e.value)

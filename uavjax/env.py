@@ -184,6 +184,13 @@ def make_env(scene: str | Path = "urban", obs: str | None = None,
     over: dict[str, Any] = config_lib.merge(dict(overrides or {}), fields)
     if obs is not None:
         over["obs"] = obs
+    # A mapping for dynamics / avoidance is a section override, not a model name.
+    if isinstance(dynamics, Mapping):
+        over = config_lib.merge(over, {"dynamics": dynamics})
+        dynamics = None
+    if isinstance(avoidance, Mapping):
+        over = config_lib.merge(over, {"avoidance": avoidance})
+        avoidance = None
     if dynamics is not None:
         over = config_lib.merge(over, {"dynamics": {"model": dynamics}})
     classifier: Classifier | None = None
@@ -239,7 +246,9 @@ def build_env(cfg: EnvConfig, *, classifier: Classifier | None = None,
             zeta.append(to_target[2] / scene.ceiling)
         zeta = jnp.stack(zeta)
         if depth_mode:
-            raster = sensors_lib.depth_raster(scene, pos, heading, sc, k_depth)
+            raster, depth_overflow = sensors_lib.depth_raster_with_overflow(
+                scene, pos, heading, sc, k_depth)
+            overflow = overflow | depth_overflow
             code = encoder(raster) if encoder is not None else raster.reshape(-1)
             feats = jnp.concatenate([readings[:1] / sc.range, code, phi, zeta])
         else:

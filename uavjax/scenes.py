@@ -434,19 +434,25 @@ def nearby(
     """
     max_boxes = min(max_boxes, scene.num_boxes)
     max_cylinders = min(max_cylinders, scene.num_cylinders)
-    q = jnp.maximum(jnp.abs(point - scene.box_center) - scene.box_half, 0.0)
-    d_box = jnp.where(scene.box_valid, jnp.linalg.norm(q, axis=-1), jnp.inf)
-    radial = jnp.maximum(
-        jnp.linalg.norm(point[:2] - scene.cyl_center, axis=-1) - scene.cyl_radius, 0.0
-    )
+    # Squared distances, one coordinate at a time: no sqrt and no [K, 3] reductions,
+    # which made this the dominant cost of the depth layout.
+    c, h = scene.box_center, scene.box_half
+    gx = jnp.maximum(jnp.abs(point[0] - c[:, 0]) - h[:, 0], 0.0)
+    gy = jnp.maximum(jnp.abs(point[1] - c[:, 1]) - h[:, 1], 0.0)
+    gz = jnp.maximum(jnp.abs(point[2] - c[:, 2]) - h[:, 2], 0.0)
+    d2_box = jnp.where(scene.box_valid, gx * gx + gy * gy + gz * gz, jnp.inf)
+    dx = point[0] - scene.cyl_center[:, 0]
+    dy = point[1] - scene.cyl_center[:, 1]
+    radial = jnp.maximum(jnp.sqrt(dx * dx + dy * dy) - scene.cyl_radius, 0.0)
     axial = jnp.maximum(point[2] - scene.cyl_height, 0.0) + jnp.maximum(-point[2], 0.0)
-    d_cyl = jnp.where(scene.cyl_valid, jnp.hypot(radial, axial), jnp.inf)
-    neg_b, ib = jax.lax.top_k(-d_box, max_boxes)
-    neg_c, ic = jax.lax.top_k(-d_cyl, max_cylinders)
-    in_b = -neg_b <= radius
-    in_c = -neg_c <= radius
-    overflow = (jnp.sum(d_box <= radius) > max_boxes) | (
-        jnp.sum(d_cyl <= radius) > max_cylinders
+    d2_cyl = jnp.where(scene.cyl_valid, radial * radial + axial * axial, jnp.inf)
+    r2 = jnp.square(radius)
+    neg_b, ib = jax.lax.top_k(-d2_box, max_boxes)
+    neg_c, ic = jax.lax.top_k(-d2_cyl, max_cylinders)
+    in_b = -neg_b <= r2
+    in_c = -neg_c <= r2
+    overflow = (jnp.sum(d2_box <= r2) > max_boxes) | (
+        jnp.sum(d2_cyl <= r2) > max_cylinders
     )
     sub = scene.replace(
         box_center=scene.box_center[ib],
