@@ -557,7 +557,14 @@ def main(argv=None) -> int:
                         print(f"{mode:8} {dyn_name:10} {n:>6} skipped: {why}")
                         continue
                 r = bench_point(env, dyn, n, k, args)
-                r.update(mode=mode, dynamics=dyn_name, scene=args.scene)
+                r.update(
+                    mode=mode,
+                    dynamics=dyn_name,
+                    scene=args.scene,
+                    date=info["date"],
+                    uavjax_commit=info["git_commit"],
+                    uavjax_uncommitted=info["git_uncommitted"],
+                )
                 rows.append(r)
                 # Per-env cost only falls with N, so this over-estimates larger N.
                 per_step = (r["env_call_s"] + r["bare_call_s"]) / (n * k)

@@ -3,13 +3,21 @@
 For every number of envs N and updates per iteration U it builds the trainer of
 ``uavjax.training`` with ``train.warmup_steps=0`` (updates run from the first iteration),
 ``train.updates_per_iter=U`` and a replay buffer sized to hold every transition of the
-run, compiles ``trainer.chunk`` (``lower().compile()``, reported apart), runs one
-warm-up chunk, then times ``--repeats`` chunks (median). One chunk is C iterations, each
-N env steps (auto-reset on, exploration noise on the actor's actions), N replay writes
-and U TD3/DDPG updates at the agent's batch size (256); so env steps/s = N·C / t and
-updates/s = U·C / t. Beside the grid, a single jitted ``agent.update`` on a random
-batch of 256 (the paper's networks) is timed for reference, and for U > 0 the cost of
-one update inside the chunk is derived as (t(U) − t(0)) / (U·C).
+point, compiles ``trainer.chunk`` (``lower().compile()``, reported apart), runs
+``--warmup-chunks`` untimed chunks, then times ``--repeats`` chunks (median). One chunk is
+C iterations, each N env steps (auto-reset on, exploration noise on the actor's
+actions), N replay writes and U TD3/DDPG updates at the agent's batch size (256); so
+env steps/s = N·C / t and updates/s = U·C / t.
+
+The envs start ``--preroll`` random-action steps after reset (built once per N), so
+episodes end and auto-reset at a steady rate from the first timed chunk instead of all
+running their first steps together; the share of iterations in which some env reset is
+reported, since a reset costs much more than a step (see ``bench_env.py``).
+
+Beside the grid, a single jitted ``agent.update`` on a random batch of 256 (the paper's
+networks) is timed for reference, and for U > 0 the cost of one update inside the chunk
+is derived as (t(U) − t(0)) / (U·C), in wall time and in this process's CPU time (the
+latter is steadier on a shared machine).
 
     python benchmarks/bench_train.py --quick
     python benchmarks/bench_train.py --envs 1,64,1024 --updates 0,1,8
@@ -153,6 +161,7 @@ def bench_point(args, cfg, env, env_state) -> dict[str, Any]:
         "updates_per_s": u * chunk_iters / timing.wall,
         "chunk_s": timing.wall,
         "iteration_s": timing.wall / chunk_iters,
+        "iteration_cpu_s": timing.cpu / chunk_iters,
         "compile_s": compile_s,
         "times": timing,
         "share_of_iterations_learning": learning,
@@ -254,7 +263,7 @@ def main(argv=None) -> int:
     )
     print(
         f"{'N':>5} {'U':>3} {'env steps/s':>12} {'updates/s':>10} {'chunk s':>8} "
-        f"{'ms/update':>10} {'compile':>8} {'reset its':>9}"
+        f"{'ms/update (cpu t)':>17} {'compile':>8} {'reset its':>9}"
     )
     rows, skipped = [], []
     for n in sorted(args.envs):
@@ -286,15 +295,23 @@ def main(argv=None) -> int:
                 env_state = preroll(env, n, args.preroll)
             r = bench_point(args, cfg, env, env_state)
             if u == 0:
-                t0 = r["iteration_s"]
+                t0, t0_cpu = r["iteration_s"], r["iteration_cpu_s"]
             if u > 0 and t0 is not None:
                 r["update_in_chunk_s"] = (r["iteration_s"] - t0) / u
+                r["update_in_chunk_cpu_s"] = (r["iteration_cpu_s"] - t0_cpu) / u
+            r.update(
+                date=info["date"],
+                uavjax_commit=info["git_commit"],
+                uavjax_uncommitted=info["git_uncommitted"],
+            )
             rows.append(r)
             per_update = r.get("update_in_chunk_s")
-            pu = "" if per_update is None else f"{1e3 * per_update:.2f}"
+            pu = "" if per_update is None else f"{1e3 * per_update:.1f}"
+            if per_update is not None:
+                pu += f" ({1e3 * r['update_in_chunk_cpu_s']:.1f})"
             print(
                 f"{n:>5} {u:>3} {common.fmt_rate(r['env_steps_per_s']):>12} "
-                f"{r['updates_per_s']:>10.1f} {r['chunk_s']:>8.2f} {pu:>10} "
+                f"{r['updates_per_s']:>10.1f} {r['chunk_s']:>8.2f} {pu:>17} "
                 f"{r['compile_s']:>7.1f}s "
                 f"{r['share_of_iterations_with_a_reset']:>9.0%}",
                 flush=True,

@@ -216,3 +216,11 @@ def test_bad_env_config_is_one_line_error(fields, key):
     with pytest.raises(ConfigError) as e:
         make_env("urban", **fields)
     assert str(e.value).startswith(key) and "\n" not in str(e.value), str(e.value)
+
+
+def test_obs_target_height_option():
+    env = make_env("urban", obs_target_height=True)
+    s = jax.jit(env.reset)(jax.random.key(3))
+    assert env.obs_size == 21 and s.obs.shape == (21,)
+    dz = float(s.sim.target[2] - s.info["position"][2])
+    assert float(s.obs[20]) == pytest.approx(dz / 120.0, abs=1e-6)

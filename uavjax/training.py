@@ -140,10 +140,17 @@ class Trainer(NamedTuple):
     obs_size: int
 
 
+def _encoder_for(cfg: RunConfig):
+    """Depth mode: the frozen encoder (cached, or pre-trained now); else None."""
+    from uavjax.encoder import encoder_for_env  # noqa: PLC0415 (only for depth runs)
+
+    return encoder_for_env(cfg.env, getattr(cfg, "encoder", None))
+
+
 def make_trainer(cfg: RunConfig, *, env: Env | None = None) -> Trainer:
     """Builds the env, agent, buffer and the jitted chunk for ``cfg``."""
     tc = cfg.train
-    env = env if env is not None else build_env(cfg.env)
+    env = env if env is not None else build_env(cfg.env, encoder=_encoder_for(cfg))
     benv = batch_env(env, tc.num_envs)
     agent = make_agent(cfg.agent, env.obs_size, env.action_size)
     n, a_dim = tc.num_envs, env.action_size
