@@ -9,18 +9,13 @@ from uavjax.avoidance import (
     signed_angle_deg,
     update_flag,
 )
-from uavjax.scenes import Scene
+from uavjax.scenes import scene_from_arrays
 
 CFG = AvoidanceConfig(source="expert")
 
 
 def scene_with_box(center, half):
-    f = jnp.float32
-    return Scene(jnp.asarray([center], f), jnp.asarray([half], f), jnp.array([True]),
-                 jnp.zeros((1, 2), f), jnp.zeros(1, f), jnp.zeros(1, f),
-                 jnp.zeros(1, bool), jnp.asarray(600.0, f), jnp.asarray(120.0, f),
-                 jnp.asarray([0.0, 0.0, 10.0], f), jnp.asarray([150.0, 550.0], f),
-                 jnp.asarray([5.0, 40.0], f), jnp.asarray(2.0, f))
+    return scene_from_arrays([center], [half])
 
 
 @pytest.mark.parametrize("vec, want", [

@@ -6,40 +6,17 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from uavjax.collision import swept_sphere
-from uavjax.scenes import PRESETS, Scene
+from uavjax.scenes import PRESETS, scene_from_arrays
 
 R = 0.5
 
 
 def one_scene(boxes=(), cyls=(), pad=3):
     """A Scene with the given boxes (centre, half) and cylinders (xy, r, h), padded."""
-    bc = np.zeros((len(boxes) + pad, 3), np.float32)
-    bh = np.zeros_like(bc)
-    bv = np.zeros(len(boxes) + pad, bool)
-    for i, (c, h) in enumerate(boxes):
-        bc[i], bh[i], bv[i] = c, h, True
-    cc = np.zeros((len(cyls) + pad, 2), np.float32)
-    cr = np.zeros(len(cyls) + pad, np.float32)
-    ch = np.zeros_like(cr)
-    cv = np.zeros(len(cyls) + pad, bool)
-    for i, (xy, r, h) in enumerate(cyls):
-        cc[i], cr[i], ch[i], cv[i] = xy, r, h, True
-    f = jnp.float32
-    return Scene(
-        jnp.asarray(bc),
-        jnp.asarray(bh),
-        jnp.asarray(bv),
-        jnp.asarray(cc),
-        jnp.asarray(cr),
-        jnp.asarray(ch),
-        jnp.asarray(cv),
-        jnp.asarray(600.0, f),
-        jnp.asarray(120.0, f),
-        jnp.asarray([0.0, 0.0, 10.0], f),
-        jnp.asarray([150.0, 550.0], f),
-        jnp.asarray([5.0, 40.0], f),
-        jnp.asarray(2.0, f),
-    )
+    return scene_from_arrays(
+        [c for c, _ in boxes], [h for _, h in boxes], [xy for xy, _, _ in cyls],
+        [r for _, r, _ in cyls], [h for _, _, h in cyls], num_boxes=len(boxes) + pad,
+        num_cylinders=len(cyls) + pad)
 
 
 sweep = jax.jit(

@@ -5,7 +5,7 @@ import pytest
 
 from uavjax.dynamics import make_dynamics
 from uavjax.env import METRIC_NAMES, make_env
-from uavjax.scenes import Scene
+from uavjax.scenes import scene_from_arrays
 from uavjax.wrappers import batch_env
 
 
@@ -28,18 +28,9 @@ def open_env():
 
 def wall_scene(env, wall_x=None):
     """A scene with nothing in it but (optionally) one wall across the x axis."""
-    s = env.scene
-    f = jnp.float32
-    bc = jnp.zeros((2, 3), f)
-    bh = jnp.zeros((2, 3), f)
-    bv = jnp.zeros(2, bool)
-    if wall_x is not None:
-        bc = bc.at[0].set(jnp.array([wall_x, 0.0, 30.0]))
-        bh = bh.at[0].set(jnp.array([0.1, 50.0, 30.0]))
-        bv = bv.at[0].set(True)
-    return Scene(bc, bh, bv, jnp.zeros((1, 2), f), jnp.zeros(1, f), jnp.zeros(1, f),
-                 jnp.zeros(1, bool), s.arena_half, s.ceiling, s.start,
-                 s.target_distance, s.target_height, s.target_clearance)
+    if wall_x is None:
+        return scene_from_arrays(num_boxes=2)
+    return scene_from_arrays([(wall_x, 0.0, 30.0)], [(0.1, 50.0, 30.0)], num_boxes=2)
 
 
 def placed(env, state, pos, target, vel=(0.0, 0.0, 0.0), scene=None):

@@ -17,44 +17,16 @@ from uavjax import raycast, scenes, sensors
 MAX_RANGE = 50.0
 
 
-def make_scene(
-    box_center=(),
-    box_half=(),
-    cyl_center=(),
-    cyl_radius=(),
-    cyl_height=(),
-    box_valid=None,
-    cyl_valid=None,
-) -> scenes.Scene:
-    """A Scene from plain lists; empty kinds get one invalid zero-size padding row."""
-    f32 = np.float32
-    bc = np.asarray(box_center, f32).reshape(-1, 3)
-    bh = np.asarray(box_half, f32).reshape(-1, 3)
-    bv = np.ones(len(bc), bool) if box_valid is None else np.asarray(box_valid, bool)
-    cc = np.asarray(cyl_center, f32).reshape(-1, 2)
-    cr = np.asarray(cyl_radius, f32).reshape(-1)
-    ch = np.asarray(cyl_height, f32).reshape(-1)
-    cv = np.ones(len(cc), bool) if cyl_valid is None else np.asarray(cyl_valid, bool)
-    if len(bc) == 0:
-        bc, bh, bv = np.zeros((1, 3), f32), np.zeros((1, 3), f32), np.zeros(1, bool)
-    if len(cc) == 0:
-        cc, cr, ch = np.zeros((1, 2), f32), np.zeros(1, f32), np.zeros(1, f32)
-        cv = np.zeros(1, bool)
-    return scenes.Scene(
-        box_center=jnp.asarray(bc),
-        box_half=jnp.asarray(bh),
-        box_valid=jnp.asarray(bv),
-        cyl_center=jnp.asarray(cc),
-        cyl_radius=jnp.asarray(cr),
-        cyl_height=jnp.asarray(ch),
-        cyl_valid=jnp.asarray(cv),
-        arena_half=jnp.float32(600.0),
-        ceiling=jnp.float32(120.0),
-        start=jnp.zeros(3, jnp.float32),
-        target_distance=jnp.zeros(2, jnp.float32),
-        target_height=jnp.zeros(2, jnp.float32),
-        target_clearance=jnp.float32(2.0),
-    )
+def make_scene(box_center=(), box_half=(), cyl_center=(), cyl_radius=(),
+               cyl_height=(), box_valid=None, cyl_valid=None) -> scenes.Scene:
+    """A Scene from plain lists (``scenes.scene_from_arrays``), optional masks."""
+    s = scenes.scene_from_arrays(box_center, box_half, cyl_center, cyl_radius,
+                                 cyl_height, start=(0.0, 0.0, 0.0))
+    if box_valid is not None:
+        s = s.replace(box_valid=jnp.asarray(box_valid, bool))
+    if cyl_valid is not None:
+        s = s.replace(cyl_valid=jnp.asarray(cyl_valid, bool))
+    return s
 
 
 def random_scene(

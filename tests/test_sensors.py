@@ -16,37 +16,16 @@ CFG = SensorConfig()
 HEADINGS_DEG = (0.0, 37.0, 90.0, 180.0, -135.0, 271.5)
 
 
-def make_scene(
-    box_center=(), box_half=(), cyl_center=(), cyl_radius=(), cyl_height=()
-) -> scenes.Scene:
-    """A Scene from plain lists; an empty kind gets one invalid zero-size row."""
-    f32 = np.float32
-    bc = np.asarray(box_center, f32).reshape(-1, 3)
-    bh = np.asarray(box_half, f32).reshape(-1, 3)
-    cc = np.asarray(cyl_center, f32).reshape(-1, 2)
-    cr, ch = np.asarray(cyl_radius, f32), np.asarray(cyl_height, f32)
-    bv, cv = np.ones(len(bc), bool), np.ones(len(cc), bool)
-    if not len(bc):
-        bc, bh, bv = np.zeros((1, 3), f32), np.zeros((1, 3), f32), np.zeros(1, bool)
-    if not len(cc):
-        cc, cr, ch = np.zeros((1, 2), f32), np.zeros(1, f32), np.zeros(1, f32)
-        cv = np.zeros(1, bool)
-    z = jnp.float32(0.0)
-    return scenes.Scene(
-        box_center=jnp.asarray(bc),
-        box_half=jnp.asarray(bh),
-        box_valid=jnp.asarray(bv),
-        cyl_center=jnp.asarray(cc),
-        cyl_radius=jnp.asarray(cr),
-        cyl_height=jnp.asarray(ch),
-        cyl_valid=jnp.asarray(cv),
-        arena_half=z + 600,
-        ceiling=z + 120,
-        start=jnp.zeros(3),
-        target_distance=jnp.zeros(2),
-        target_height=jnp.zeros(2),
-        target_clearance=z + 2,
-    )
+def make_scene(box_center=(), box_half=(), cyl_center=(), cyl_radius=(),
+               cyl_height=(), box_valid=None, cyl_valid=None) -> scenes.Scene:
+    """A Scene from plain lists (``scenes.scene_from_arrays``), optional masks."""
+    s = scenes.scene_from_arrays(box_center, box_half, cyl_center, cyl_radius,
+                                 cyl_height, start=(0.0, 0.0, 0.0))
+    if box_valid is not None:
+        s = s.replace(box_valid=jnp.asarray(box_valid, bool))
+    if cyl_valid is not None:
+        s = s.replace(cyl_valid=jnp.asarray(cyl_valid, bool))
+    return s
 
 
 def heading(deg: float) -> np.ndarray:

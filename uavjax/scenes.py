@@ -19,6 +19,7 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from flax import struct
 
 from uavjax import config as config_lib
@@ -464,3 +465,62 @@ def nearby(
         cyl_valid=in_c,
     )
     return sub, overflow
+
+
+def scene_from_arrays(
+    box_center=(),
+    box_half=(),
+    cyl_center=(),
+    cyl_radius=(),
+    cyl_height=(),
+    *,
+    num_boxes: int | None = None,
+    num_cylinders: int | None = None,
+    arena_half: float = 600.0,
+    ceiling: float = 120.0,
+    start=(0.0, 0.0, 10.0),
+    target_distance=(150.0, 550.0),
+    target_height=(5.0, 40.0),
+    target_clearance: float = 2.0,
+) -> Scene:
+    """A hand-made :class:`Scene` from plain lists (tests, research code, custom maps).
+
+    Args:
+      box_center, box_half: ``[nb, 3]`` box centres and half extents.
+      cyl_center, cyl_radius, cyl_height: ``[nc, 2]``, ``[nc]``, ``[nc]`` cylinders.
+      num_boxes, num_cylinders: capacities (default: as many as given, at least 1);
+        rows beyond the given obstacles are invalid and zero-size.
+      arena_half, ceiling, start, target_distance, target_height, target_clearance: as
+        the fields of :class:`Scene`.
+    """
+    f32 = np.float32
+    bc = np.asarray(box_center, f32).reshape(-1, 3)
+    bh = np.asarray(box_half, f32).reshape(-1, 3)
+    cc = np.asarray(cyl_center, f32).reshape(-1, 2)
+    cr = np.asarray(cyl_radius, f32).reshape(-1)
+    ch = np.asarray(cyl_height, f32).reshape(-1)
+    if not (len(bh) == len(bc) and len(cr) == len(ch) == len(cc)):
+        raise ValueError("scene_from_arrays: box and cylinder arrays differ in length")
+    nb = max(len(bc), 1) if num_boxes is None else num_boxes
+    nc = max(len(cc), 1) if num_cylinders is None else num_cylinders
+    if nb < max(len(bc), 1) or nc < max(len(cc), 1):
+        raise ValueError("scene_from_arrays: capacity below the number of obstacles")
+
+    def padded(a, n):
+        return np.concatenate([a, np.zeros((n - len(a),) + a.shape[1:], a.dtype)])
+
+    return Scene(
+        box_center=jnp.asarray(padded(bc, nb)),
+        box_half=jnp.asarray(padded(bh, nb)),
+        box_valid=jnp.asarray(np.arange(nb) < len(bc)),
+        cyl_center=jnp.asarray(padded(cc, nc)),
+        cyl_radius=jnp.asarray(padded(cr, nc)),
+        cyl_height=jnp.asarray(padded(ch, nc)),
+        cyl_valid=jnp.asarray(np.arange(nc) < len(cc)),
+        arena_half=jnp.asarray(arena_half, f32),
+        ceiling=jnp.asarray(ceiling, f32),
+        start=jnp.asarray(start, f32),
+        target_distance=jnp.asarray(target_distance, f32),
+        target_height=jnp.asarray(target_height, f32),
+        target_clearance=jnp.asarray(target_clearance, f32),
+    )
