@@ -51,13 +51,13 @@ def _git_state() -> dict[str, Any]:
         try:
             return subprocess.run(
                 ["git", *args], cwd=root, capture_output=True, text=True, timeout=10
-            ).stdout.strip()
+            ).stdout.rstrip("\n")
         except (OSError, subprocess.SubprocessError):
             return ""
 
     changed = git("status", "--porcelain", "--", "uavjax", "configs")
     return {
-        "git_commit": git("rev-parse", "--short", "HEAD") or None,
+        "git_commit": git("rev-parse", "--short", "HEAD").strip() or None,
         "git_uncommitted": [line[3:] for line in changed.splitlines()],
     }
 

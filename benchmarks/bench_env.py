@@ -213,12 +213,8 @@ def pieces(env, dyn, state, args) -> list[dict[str, Any]]:
     reach = jnp.linalg.norm(p1 - p0, axis=-1) + cfg.uav_radius
     heading = sim.dyn.heading
     data = jax.vmap(dyn.to_data)(sim.dyn)
-    substeps = dyn.config.substeps
-    v_bare = jax.vmap(bare_step, in_axes=(None, 0))
     mb, mc = sc.max_boxes, sc.max_cylinders
-
-    def bare(d):
-        return jax.lax.fori_loop(0, substeps, lambda _, x: v_bare(dyn.mjx_model, x), d)
+    bare = _bare_fn(dyn)
 
     def collide(a, b):
         return jax.vmap(
@@ -227,8 +223,19 @@ def pieces(env, dyn, state, args) -> list[dict[str, Any]]:
             )
         )(a, b)
 
-    def broad(p, r):
-        return jax.vmap(lambda p, r: nearby(scene, p, r, mb, mc)[1])(p, r)
+    def broad(p, r):  # the whole sub-scene: returning only the flag lets XLA drop top_k
+        return jax.vmap(lambda p, r: nearby(scene, p, r, mb, mc))(p, r)
+
+    def forced_broad(p, h):  # the range sensors with the broad phase forced on
+        return raycast.cast_rays_with_overflow(
+            scene,
+            p,
+            sensors_lib.sensor_directions(h),
+            sc.range,
+            max_boxes=mb,
+            max_cylinders=mc,
+            broad_phase_min_rays=0,
+        )
 
     def top_k(p):
         d_box = jnp.linalg.norm(p[:, None, :] - scene.box_center[None], axis=-1)
@@ -281,6 +288,19 @@ def pieces(env, dyn, state, args) -> list[dict[str, Any]]:
             else "their broad phase",
             broad,
             (p0, range_reach),
+        ),
+        *(
+            [
+                (
+                    "  12 rays, broad phase on",
+                    "cast_rays(..., broad_phase_min_rays=0): nearby() + scan over "
+                    f"{mb + mc}",
+                    forced_broad,
+                    (p0, heading),
+                )
+            ]
+            if min_rays > sensors_lib.NUM_RANGE_SENSORS
+            else []
         ),
         (
             "  lax.top_k alone",
@@ -389,7 +409,18 @@ ABLATIONS = (
 )
 
 
-def ablations(scene: str, state, args) -> list[dict[str, Any]]:
+def _bare_fn(dyn):
+    """``data [N] -> data [N]``: one control step of plain ``mjx.step`` calls."""
+    v_bare = jax.vmap(bare_step, in_axes=(None, 0))
+    substeps = dyn.config.substeps
+
+    def bare(d):
+        return jax.lax.fori_loop(0, substeps, lambda _, x: v_bare(dyn.mjx_model, x), d)
+
+    return bare
+
+
+def ablations(scene: str, dyn, state, args) -> list[dict[str, Any]]:
     """The whole env step with pieces stubbed out, measured in context.
 
     Unlike :func:`pieces`, each piece is measured inside the step as XLA fuses it, by
@@ -408,7 +439,10 @@ def ablations(scene: str, state, args) -> list[dict[str, Any]]:
             plain = jax.jit(batch_env(env, n, auto_reset=False).step)
             plain = plain.lower(state, action).compile()
         entries += [(auto, (state, action)), (plain, (state, action))]
+    # The reference, timed in the same rounds.
+    entries.append((_bare_fn(dyn), (jax.vmap(dyn.to_data)(state.sim.dyn),)))
     results = _time_all(entries, args.repeats)
+    bare_s = results[-1][0].wall
     rows = []
     for k, (names, what) in enumerate(ABLATIONS):
         (t_auto, _, out), (t_plain, _, _) = results[2 * k], results[2 * k + 1]
@@ -424,6 +458,9 @@ def ablations(scene: str, state, args) -> list[dict[str, Any]]:
                 "step_times": t_auto,
                 "step_no_reset_times": t_plain,
                 "finished_in_step": int(jnp.sum(out.done | out.truncated)),
+                "bare_s": bare_s,
+                "x_bare": t_auto.wall / bare_s,
+                "no_reset_x_bare": t_plain.wall / bare_s,
             }
         )
     full = rows[0]["step_s"]
@@ -488,6 +525,12 @@ def parse_args(argv=None) -> argparse.Namespace:
         "(default 4096; 0: off)",
     )
     p.add_argument(
+        "--no-ablations",
+        dest="ablations",
+        action="store_false",
+        help="breakdown: time the pieces alone only, not the stubbed-out steps",
+    )
+    p.add_argument(
         "--json",
         default=None,
         help="output (default benchmarks/results/env_<device>.json); rows "
@@ -519,6 +562,26 @@ def main(argv=None) -> int:
     info = common.print_environment("bench_env: env steps/s vs bare mjx.step")
     k_min, k_max = (2, 16) if args.quick else (2, 64)
     rows, skipped = [], []
+    piece_rows, ablation_rows = [], []
+    path = Path(args.json) if args.json else common.default_json_path("env")
+    old = None
+    if path.exists() and not args.no_merge:
+        old = json.loads(path.read_text())
+
+    def save():
+        """Writes what is measured so far (after every point: a killed run keeps it)."""
+        payload = {
+            "benchmark": "env",
+            "environment": info,
+            "target_ratio": TARGET_RATIO,
+            "target_envs": TARGET_ENVS,
+            "rows": rows,
+            "skipped": skipped,
+            "breakdown": piece_rows,
+            "ablations": ablation_rows,
+        }
+        common.write_json(path, _merge(old, payload) if old else payload)
+
     print(
         f"# scene {args.scene}; random actions; K steps per call in one lax.scan "
         f"(Python excluded); median of {args.repeats} after warm-up calls of at least "
@@ -566,6 +629,7 @@ def main(argv=None) -> int:
                     uavjax_uncommitted=info["git_uncommitted"],
                 )
                 rows.append(r)
+                save()
                 # Per-env cost only falls with N, so this over-estimates larger N.
                 per_step = (r["env_call_s"] + r["bare_call_s"]) / (n * k)
                 print(
@@ -596,7 +660,6 @@ def main(argv=None) -> int:
             f" in CPU time); goal <= {TARGET_RATIO}x: {verdict}"
         )
 
-    piece_rows, ablation_rows = [], []
     if args.breakdown:
         n = args.breakdown
         env = make_env(args.scene, obs="sensors", dynamics="point_mass")
@@ -608,13 +671,13 @@ def main(argv=None) -> int:
         print(f"{'piece':26} {'ms':>8} {'x bare':>7}  what")
         state = steady_state(env, n)
         piece_rows = pieces(env, dyn, state, args)
+        save()
         for r in piece_rows:
             name = ("  " if r["sub"] else "") + r["piece"]
             print(
                 f"{name:26} {1e3 * r['wall_s']:>8.1f} {r['x_bare']:>7.2f}  {r['what']}",
                 flush=True,
             )
-        bare_s = piece_rows[0]["wall_s"]
         print(
             f"# breakdown 2/2: the whole env step at {n} envs with pieces stubbed out "
             "(median wall ms; 'saves' = full step - this step)"
@@ -623,30 +686,24 @@ def main(argv=None) -> int:
             f"{'removed':42} {'step':>8} {'x bare':>7} {'saves':>8} {'share':>6} "
             f"{'no reset':>9} {'finished':>8}"
         )
-        ablation_rows = ablations(args.scene, state, args)
+        ablation_rows = (
+            ablations(args.scene, dyn, state, args) if args.ablations else []
+        )
+        save()
+        if ablation_rows:
+            print(
+                f"# bare mjx.step x substeps, same rounds: {1e3 * ablation_rows[0]['bare_s']:.1f} ms"
+            )
         for r in ablation_rows:
             name = " + ".join(r["removed"]) or "nothing (full step)"
             print(
-                f"{name:42} {1e3 * r['step_s']:>8.1f} {r['step_s'] / bare_s:>7.2f} "
+                f"{name:42} {1e3 * r['step_s']:>8.1f} {r['x_bare']:>7.2f} "
                 f"{1e3 * r['saves_s']:>8.1f} {r['saves_share']:>6.0%} "
                 f"{1e3 * r['step_no_reset_s']:>9.1f} {r['finished_in_step']:>8}",
                 flush=True,
             )
 
-    path = Path(args.json) if args.json else common.default_json_path("env")
-    payload = {
-        "benchmark": "env",
-        "environment": info,
-        "target_ratio": TARGET_RATIO,
-        "target_envs": TARGET_ENVS,
-        "rows": rows,
-        "skipped": skipped,
-        "breakdown": piece_rows,
-        "ablations": ablation_rows,
-    }
-    if path.exists() and not args.no_merge:
-        payload = _merge(json.loads(path.read_text()), payload)
-    common.write_json(path, payload)
+    save()
     print(f"# wrote {path}")
     return 0
 
@@ -657,18 +714,18 @@ def _merge(old: dict[str, Any], new: dict[str, Any]) -> dict[str, Any]:
     def key(r):
         return (r.get("mode"), r.get("dynamics"), r.get("scene"), r.get("num_envs"))
 
-    fresh = {key(r) for r in new["rows"]} | {key(r) for r in new["skipped"]}
+    # A point skipped now keeps an older measurement of it, if there is one.
+    fresh = {key(r) for r in new["rows"]}
     out = dict(new)
     out["rows"] = sorted(
         [r for r in old.get("rows", []) if key(r) not in fresh] + new["rows"],
         key=lambda r: tuple(map(str, key(r)[:3])) + (r["num_envs"],),
     )
     measured = {key(r) for r in out["rows"]}
+    skipped_now = {key(r) for r in new["skipped"]}
     out["skipped"] = [
-        r
-        for r in old.get("skipped", [])
-        if key(r) not in fresh and key(r) not in measured
-    ] + new["skipped"]
+        r for r in old.get("skipped", []) if key(r) not in measured | skipped_now
+    ] + [r for r in new["skipped"] if key(r) not in measured]
     out["breakdown"] = new["breakdown"] or old.get("breakdown", [])
     out["ablations"] = new["ablations"] or old.get("ablations", [])
     out["previous_environments"] = (

@@ -344,15 +344,17 @@ def _merge(old: dict[str, Any], new: dict[str, Any]) -> dict[str, Any]:
     def key(r):
         return (r["num_envs"], r["updates_per_iter"])
 
-    fresh = {key(r) for r in new["rows"]} | {key(r) for r in new["skipped"]}
+    # A point skipped now keeps an older measurement of it, if there is one.
+    fresh = {key(r) for r in new["rows"]}
     out = dict(new)
     out["rows"] = sorted(
         [r for r in old.get("rows", []) if key(r) not in fresh] + new["rows"], key=key
     )
     measured = {key(r) for r in out["rows"]}
+    skipped_now = {key(r) for r in new["skipped"]}
     out["skipped"] = [
-        r for r in old.get("skipped", []) if key(r) not in fresh | measured
-    ] + new["skipped"]
+        r for r in old.get("skipped", []) if key(r) not in measured | skipped_now
+    ] + [r for r in new["skipped"] if key(r) not in measured]
     out["previous_environments"] = (
         old.get("previous_environments", []) + [old.get("environment")]
     )[-10:]

@@ -46,7 +46,8 @@ import jax.numpy as jnp
 from uavjax import config as config_lib
 from uavjax.config import ConfigError, bounded
 
-#: ``encoder.json`` format tag; a mismatch is a clear error, never a bad restore.
+#: ``encoder.json`` format tag; a mismatch is a clear error, never a bad restore. It is
+#: part of the cache hash, so bumping it retires every cached encoder.
 FORMAT = "uavjax-encoder/1"
 META_FILE = "encoder.json"
 PARAMS_DIR = "params"
@@ -341,7 +342,8 @@ class Autoencoder(nn.Module):
 def init_autoencoder(cfg: EncoderConfig, height: int, width: int, key: jax.Array):
     """``(module, params)`` with ``params = {"encoder": …, "decoder": …}``."""
     model = Autoencoder(cfg, height, width)
-    params = model.init(key, jnp.zeros((1, height, width)))["params"]
+    # Jitted: eager init dispatches (and compiles) every small op, ~20x slower.
+    params = jax.jit(model.init)(key, jnp.zeros((1, height, width)))["params"]
     return model, params
 
 
@@ -389,7 +391,8 @@ def save_encoder(
     """Saves an encoder directory atomically and returns its path.
 
     Everything is written into a temporary sibling first and renamed into place, so a
-    crash leaves either the old encoder or the new one, never half of one.
+    crash leaves the old encoder, the new one or (replacing, between two renames)
+    none, never half of one; a reader that finds none pre-trains or reports it.
 
     Args:
       path: the directory to create.
@@ -458,14 +461,17 @@ def encoder_info(path: str | Path) -> dict[str, Any]:
     return meta
 
 
-def load_encoder(
-    path: str | Path,
-) -> tuple[Callable[[jax.Array], jax.Array], EncoderConfig]:
-    """Loads a saved encoder: ``(apply_fn, config)``.
+def _shapes(tree: Any) -> dict[str, tuple[int, ...]]:
+    """``{"['encoder']['fc1']['kernel']": shape}`` of a pytree of arrays or metadata."""
+    flat = jax.tree_util.tree_flatten_with_path(tree)[0]
+    return {jax.tree_util.keystr(k): tuple(v.shape) for k, v in flat}
 
-    ``apply_fn(raster [..., H, W]) -> [..., features]`` is pure and jittable (the frozen
-    params are constants in it), normalised as saved; ``H × W`` must be the saved size.
-    The raster size and the rest of the record are in :func:`encoder_info`.
+
+def load_encoder_params(
+    path: str | Path,
+) -> tuple[Any, jax.Array, EncoderConfig, dict[str, Any]]:
+    """The raw pieces of a saved encoder: ``(params, scale [features], config, record)``
+    (e.g. to seed a :class:`DepthTorso` for end-to-end training).
 
     Raises:
       ConfigError: one line, for a missing or bad path, or unreadable params.
@@ -483,17 +489,54 @@ def load_encoder(
         ],
         "scale": jax.ShapeDtypeStruct((cfg.features,), jnp.float32),
     }
+    ckptr = ocp.Checkpointer(ocp.StandardCheckpointHandler())
     try:
-        ckptr = ocp.Checkpointer(ocp.StandardCheckpointHandler())
+        # Shapes are checked against the record first: a failed orbax restore is a
+        # long traceback (and leaves coroutines behind), the user needs one line.
+        saved = _shapes(ckptr.metadata(path / PARAMS_DIR).item_metadata.tree)
+        wanted = _shapes(like)
+        if saved != wanted:
+            name = next(
+                k
+                for k in sorted(set(saved) | set(wanted))
+                if saved.get(k) != wanted.get(k)
+            )
+            raise ConfigError(
+                f"encoder: cannot restore {path / PARAMS_DIR}: {name} has shape "
+                f"{saved.get(name)}, its record ({META_FILE}) implies "
+                f"{wanted.get(name)}"
+            )
         tree = ckptr.restore(path / PARAMS_DIR, args=ocp.args.StandardRestore(like))
-        ckptr.close()
+    except ConfigError:
+        raise
     except Exception as e:  # orbax raises many kinds; the user needs one line
         first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
         raise ConfigError(
             f"encoder: cannot restore {path / PARAMS_DIR}: {first}"
         ) from None
+    finally:
+        ckptr.close()
     params = jax.tree.map(jnp.asarray, tree["encoder"])
-    inv_scale = 1.0 / jnp.asarray(tree["scale"], jnp.float32)
+    return params, jnp.asarray(tree["scale"], jnp.float32), cfg, meta
+
+
+def load_encoder(
+    path: str | Path,
+) -> tuple[Callable[[jax.Array], jax.Array], EncoderConfig]:
+    """Loads a saved encoder: ``(apply_fn, config)``.
+
+    ``apply_fn(raster [..., H, W]) -> [..., features]`` is pure and jittable (the frozen
+    params are constants in it), normalised as saved; ``H × W`` must be the saved size.
+    The raster size and the rest of the record are in :func:`encoder_info`.
+
+    Raises:
+      ConfigError: one line, for a missing or bad path, or unreadable params.
+    """
+    path = Path(path).expanduser().resolve()
+    params, scale, cfg, meta = load_encoder_params(path)
+    h, w = int(meta["height"]), int(meta["width"])
+    model = Encoder(cfg)
+    inv_scale = 1.0 / scale
 
     def apply_fn(raster: jax.Array) -> jax.Array:
         """Frozen features ``[..., features]`` of ``raster [..., H, W]`` in [0, 1]."""
@@ -511,12 +554,14 @@ def load_encoder(
 
 
 def identity(env_cfg: Any, cfg: EncoderConfig) -> dict[str, Any]:
-    """What an encoder is a function of: the encoder and pre-training config (not where
-    it lives), the scene, the sensors and whether scenes are redrawn."""
+    """What an encoder is a function of: the code's format (bump :data:`FORMAT` when
+    the architecture changes), the encoder and pre-training config (not where it
+    lives), the scene, the sensors and whether scenes are redrawn."""
     enc = config_lib.to_dict(cfg)
     enc.pop("path")
     enc.pop("cache_dir")
     return {
+        "format": FORMAT,
         "encoder": enc,
         "scene": config_lib.to_dict(env_cfg.scene),
         "sensors": config_lib.to_dict(env_cfg.sensors),

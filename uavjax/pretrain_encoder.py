@@ -201,8 +201,11 @@ def fit_autoencoder(
       ``(params, report)``: ``params = {"encoder", "decoder"}``; the report holds
       ``train_mse`` and ``heldout_mse`` per epoch (``[epochs]``), the final
       ``heldout_mse``, ``baseline_mse`` (the mean training raster as the prediction),
-      ``initial_heldout_mse`` and ``feature_scale [features]`` (per-feature maximum
-      over the training rasters, floored at 1 % of the largest, or ones).
+      ``initial_heldout_mse``, ``feature_scale [features]`` (per-feature maximum
+      over the training rasters, floored at 1 % of the largest, or ones),
+      ``dead_features`` (never positive on a training raster) and ``showcase``:
+      ``(rasters [k, H, W], reconstructions [k, H, W])`` of up to 8 held-out rasters
+      from near to far.
     """
     from tqdm import tqdm  # noqa: PLC0415
 
@@ -246,11 +249,12 @@ def fit_autoencoder(
         return jnp.mean(_batched(per_raster, held, EVAL_BATCH))
 
     @jax.jit
-    def feature_max(params, data):
+    def final(params, data, show):
         def enc(x):
             return model.apply({"params": params}, x, method="encode")
 
-        return jnp.max(_batched(enc, data, EVAL_BATCH), axis=0)
+        fmax = jnp.max(_batched(enc, data, EVAL_BATCH), axis=0)
+        return fmax, model.apply({"params": params}, show)
 
     baseline = float(jnp.mean((held - mean_raster) ** 2))
     initial = float(heldout_mse(params, held))
@@ -275,7 +279,8 @@ def fit_autoencoder(
             f"{held_hist[-1]:.5f} ({time.perf_counter() - t0:.1f} s)"
         )
     bar.close()
-    fmax = np.asarray(feature_max(params, data))
+    show = heldout[_showcase(heldout)]
+    fmax, recon = jax.device_get(final(params, data, jnp.asarray(show)))
     if cfg.normalize:
         scale = np.maximum(fmax, max(0.01 * float(fmax.max()), 1e-6))
     else:
@@ -288,6 +293,7 @@ def fit_autoencoder(
         "baseline_mse": baseline,
         "dead_features": int(np.sum(fmax <= 0.0)),
         "feature_scale": scale.astype(np.float32),
+        "showcase": (show, np.asarray(recon)),
     }
     return params, report
 
@@ -319,8 +325,12 @@ def reconstructions_png(
 
 
 def _showcase(heldout: np.ndarray, k: int = 8) -> np.ndarray:
-    """Indices of ``k`` held-out rasters spread over their mean depth (near to far)."""
-    order = np.argsort(heldout.reshape(len(heldout), -1).mean(-1), kind="stable")
+    """Indices of ``k`` held-out rasters spread over their mean depth (near to far),
+    among those that see something (most rasters are mostly empty sky)."""
+    mean = heldout.reshape(len(heldout), -1).mean(-1)
+    pool = np.flatnonzero(mean < 0.98)
+    pool = pool if len(pool) >= k else np.arange(len(heldout))
+    order = pool[np.argsort(mean[pool], kind="stable")]
     return order[np.linspace(0, len(order) - 1, min(k, len(order))).astype(int)]
 
 
@@ -340,8 +350,10 @@ def pretrain(
     """
     pc = cfg.pretrain
     sc = env_cfg.sensors
-    key = jax.random.key(pc.seed)
-    k_collect, k_fit = jax.random.split(key)
+    k_collect = jax.random.key(pc.seed)
+    # The fit's own stream, rbg: its ~20 parameter inits compile 3x faster than with
+    # threefry on a CPU (seconds per run), and it is as reproducible on one machine.
+    k_fit = jax.random.key(pc.seed, impl="rbg")
     t0 = time.perf_counter()
     train, heldout = collect_rasters(env_cfg, pc, k_collect, progress=progress)
     t_collect = time.perf_counter() - t0
@@ -356,9 +368,7 @@ def pretrain(
         train, heldout, cfg, k_fit, progress=progress, log=log
     )
     t_fit = time.perf_counter() - t1
-    model, _ = init_autoencoder(cfg, sc.depth_height, sc.depth_width, key)
-    show = heldout[_showcase(heldout)]
-    recon = np.asarray(jax.jit(model.apply)({"params": params}, show))
+    show, recon = report.pop("showcase")
     png = reconstructions_png(
         show,
         recon,
