@@ -37,7 +37,7 @@ TIMING = {"wall_s", "env_steps_per_s", "updates_per_s"}
     (["agent.bogus=1"], "agent.bogus: unknown key"),
     (["agent.actor_lr=-1"], "agent.actor_lr: must be > 0.0"),
     (["env.rewards.kind=nice"], "env.rewards.kind: 'nice' is not one of"),
-    (["bogus=1"], "the key must start with train., agent. or env."),
+    (["bogus=1"], "the key must start with train., agent., env. or encoder."),
     (["--avoidance", "oracle"], "--avoidance: 'oracle' is not one of"),
     (["--resume"], "--resume needs --run-dir"),
 ])

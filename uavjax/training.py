@@ -24,6 +24,7 @@ from flax import struct
 from uavjax import config as config_lib
 from uavjax.agents import AgentConfig, AgentState, make_agent
 from uavjax.config import ConfigError, bounded
+from uavjax.encoder import EncoderConfig
 from uavjax.env import Env, EnvConfig, State, build_env
 from uavjax.replay import ReplayState, Transition, replay_add, replay_init
 from uavjax.wrappers import batch_env
@@ -57,6 +58,11 @@ class RunConfig:
     env: EnvConfig = dataclasses.field(default_factory=EnvConfig)
     scene: str = "urban"
     avoidance: str = "none"
+    encoder: EncoderConfig = dataclasses.field(default_factory=EncoderConfig)
+
+
+#: Sections of a run config file and of dotted overrides.
+SECTIONS = ("train", "agent", "env", "encoder")
 
 
 def run_config(*, scene: str = "urban", algo: str = "td3", obs: str | None = None,
@@ -74,13 +80,14 @@ def run_config(*, scene: str = "urban", algo: str = "td3", obs: str | None = Non
         "agent": config_lib.load_yaml(config_lib.CONFIG_DIR / f"{algo}.yaml")
         if algo in ("td3", "ddpg") else {"algo": algo},
         "env": {},
+        "encoder": config_lib.load_yaml(config_lib.CONFIG_DIR / "encoder.yaml"),
     }
     if config is not None:
         user = config_lib.load_yaml(config)
-        unknown = sorted(set(user) - {"train", "agent", "env"})
+        unknown = sorted(set(user) - set(SECTIONS))
         if unknown:
             raise ConfigError(f"{unknown[0]}: unknown section in {config} "
-                              "(known: agent, env, train)")
+                              f"(known: {', '.join(SECTIONS)})")
         data = config_lib.merge(data, user)
     data["train"] = config_lib.merge(data["train"], {k: v for k, v in train_fields.items()
                                                      if v is not None})
@@ -90,9 +97,9 @@ def run_config(*, scene: str = "urban", algo: str = "td3", obs: str | None = Non
         head = keys[0]
         if head in ("td3", "ddpg"):
             text = "agent." + text.split(".", 1)[1]
-        elif head not in ("train", "agent", "env"):
+        elif head not in SECTIONS:
             raise ConfigError(f"override {text!r}: the key must start with train., "
-                              "agent. or env. (e.g. agent.batch_size=128)")
+                              "agent., env. or encoder. (e.g. agent.batch_size=128)")
         fixed.append(text)
     data = config_lib.apply_overrides(data, fixed)
     if obs is not None:
@@ -113,8 +120,9 @@ def run_config(*, scene: str = "urban", algo: str = "td3", obs: str | None = Non
         raise ConfigError(msg) from None
     train_cfg = config_lib.from_dict(TrainConfig, data["train"], prefix="train.")
     agent_cfg = config_lib.from_dict(AgentConfig, data["agent"], prefix="agent.")
+    enc_cfg = config_lib.from_dict(EncoderConfig, data["encoder"], prefix="encoder.")
     return RunConfig(train=train_cfg, agent=agent_cfg, env=env_cfg, scene=scene,
-                     avoidance=avoidance)
+                     avoidance=avoidance, encoder=enc_cfg)
 
 
 @struct.dataclass
@@ -144,7 +152,7 @@ def _encoder_for(cfg: RunConfig):
     """Depth mode: the frozen encoder (cached, or pre-trained now); else None."""
     from uavjax.encoder import encoder_for_env  # noqa: PLC0415 (only for depth runs)
 
-    return encoder_for_env(cfg.env, getattr(cfg, "encoder", None))
+    return encoder_for_env(cfg.env, cfg.encoder)
 
 
 def make_trainer(cfg: RunConfig, *, env: Env | None = None) -> Trainer:
