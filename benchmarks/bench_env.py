@@ -613,8 +613,10 @@ def main(argv=None) -> int:
                             {
                                 "mode": mode,
                                 "dynamics": dyn_name,
+                                "scene": args.scene,
                                 "num_envs": n,
                                 "reason": why,
+                                "date": info["date"],
                             }
                         )
                         print(f"{mode:8} {dyn_name:10} {n:>6} skipped: {why}")
@@ -712,7 +714,8 @@ def _merge(old: dict[str, Any], new: dict[str, Any]) -> dict[str, Any]:
     """New rows replace old ones of the same (mode, dynamics, scene, N); rest kept."""
 
     def key(r):
-        return (r.get("mode"), r.get("dynamics"), r.get("scene"), r.get("num_envs"))
+        scene = r.get("scene", "urban")  # early files did not name it in skipped rows
+        return (r.get("mode"), r.get("dynamics"), scene, r.get("num_envs"))
 
     # A point skipped now keeps an older measurement of it, if there is one.
     fresh = {key(r) for r in new["rows"]}
