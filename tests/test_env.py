@@ -172,6 +172,46 @@ def test_auto_reset_draws_new_targets():
     assert not np.allclose(s.info["final_obs"], s.obs)
 
 
+@pytest.mark.parametrize("slots", [1, 3, 8])
+def test_auto_reset_matches_a_per_env_loop(slots):
+    """Gathered resets (any number of passes) equal resetting each finished env alone."""
+    env = make_env("urban", max_steps=4)
+    n = 8
+    benv = batch_env(env, n, reset_slots=slots)
+    s = jax.jit(benv.reset)(jax.random.key(5))
+    # Stagger the episodes so a different subset finishes on each step.
+    s = s.replace(sim=s.sim.replace(steps=jnp.arange(n) % 4))
+    actions = jax.random.uniform(jax.random.key(6), (6, n, 3), minval=-1, maxval=1)
+    step = jax.jit(benv.step)
+    one_step, one_reset = jax.jit(env.step), jax.jit(env.reset)
+    rows = [jax.tree.map(lambda x, i=i: x[i], s) for i in range(n)]
+    rows = [r.replace(info={k: v for k, v in r.info.items() if k != "final_obs"})
+            for r in rows]
+    for a in actions:
+        s = step(s, a)
+        for i in range(n):
+            r = one_step(rows[i], a[i])
+            if bool(r.done | r.truncated):
+                fresh = one_reset(r.sim.key)
+                info = {**fresh.info, **{k: r.info[k] for k in
+                                         ("episode_return", "steps", "init_distance")}}
+                r = r.replace(sim=fresh.sim, obs=fresh.obs, info=info)
+            rows[i] = r
+        for i in range(n):
+            np.testing.assert_allclose(np.asarray(s.obs[i]), np.asarray(rows[i].obs),
+                                       rtol=1e-5, atol=1e-5)
+            np.testing.assert_allclose(np.asarray(s.sim.target[i]),
+                                       np.asarray(rows[i].sim.target), rtol=1e-6)
+            assert int(s.sim.steps[i]) == int(rows[i].sim.steps)
+            assert float(s.info["episode_return"][i]) == pytest.approx(
+                float(rows[i].info["episode_return"]), rel=1e-5, abs=1e-5)
+
+
+def test_reset_slots_out_of_range_is_an_error(env):
+    with pytest.raises(ValueError, match="reset_slots must be in"):
+        batch_env(env, 4, reset_slots=5)
+
+
 def test_random_and_adversarial_actions_stay_finite():
     env = make_env("urban")
     benv = batch_env(env, 64)
@@ -215,3 +255,30 @@ def test_obs_target_height_option():
     assert env.obs_size == 21 and s.obs.shape == (21,)
     dz = float(s.sim.target[2] - s.info["position"][2])
     assert float(s.obs[20]) == pytest.approx(dz / 120.0, abs=1e-6)
+
+
+def test_shared_broad_phase_equals_brute_force():
+    """The one broad phase per step (sensors + collision) changes no reading or verdict."""
+    fast = batch_env(make_env("urban", max_steps=40), 32)
+    brute = batch_env(make_env("urban", max_steps=40, sensors={"broad_phase": False}), 32)
+
+    def run(benv):
+        @jax.jit
+        def go(key):
+            s = benv.reset(key)
+
+            def body(s, k):
+                a = jax.random.uniform(k, (32, 3), minval=-1, maxval=1)
+                s = benv.step(s, a)
+                return s, (s.obs, s.done, s.metrics["collided"],
+                           s.metrics["broadphase_overflow"])
+            return jax.lax.scan(body, s, jax.random.split(jax.random.key(8), 60))[1]
+        return go(jax.random.key(7))
+
+    obs_f, done_f, col_f, over_f = run(fast)
+    obs_b, done_b, col_b, _ = run(brute)
+    assert float(jnp.sum(over_f)) == 0.0
+    assert float(jnp.sum(col_b)) > 0  # the comparison covers collisions
+    np.testing.assert_array_equal(np.asarray(col_f), np.asarray(col_b))
+    np.testing.assert_array_equal(np.asarray(done_f), np.asarray(done_b))
+    np.testing.assert_allclose(np.asarray(obs_f), np.asarray(obs_b), atol=1e-5)

@@ -18,10 +18,11 @@ import jax.numpy as jnp
 
 from uavjax.scenes import Scene, nearby
 
-#: Golden-section iterations: the bracket shrinks by 0.618**n (≈ 1e-6 of the step length).
-GOLDEN_STEPS = 30
-#: Bisection iterations for the first-contact fraction.
-BISECT_STEPS = 24
+#: Golden-section iterations: the bracket shrinks to 0.618**22 ≈ 2.5e-5 of the step
+#: length (< 0.1 mm for the longest control step), and the distance error is at most that.
+GOLDEN_STEPS = 22
+#: Bisection iterations for the first-contact fraction: 2**-18 ≈ 3.8e-6 of the step.
+BISECT_STEPS = 18
 _INV_PHI = 0.6180339887498949
 
 
@@ -66,21 +67,28 @@ def _obstacle_sdf(scene: Scene, points: jax.Array) -> jax.Array:
 def _segment_min(f, n: int):
     """Golden-section minimisation of convex ``f: t [n] -> [n]`` over t ∈ [0, 1].
 
+    One new evaluation per iteration (the other interior point is carried over).
     Returns (t_min [n], f_min [n]).
     """
     lo, hi = jnp.zeros(n), jnp.ones(n)
+    c, d = hi - _INV_PHI * (hi - lo), lo + _INV_PHI * (hi - lo)
 
     def body(_, carry):
-        lo, hi = carry
-        c = hi - _INV_PHI * (hi - lo)
-        d = lo + _INV_PHI * (hi - lo)
-        left = f(c) <= f(d)
-        return jnp.where(left, lo, c), jnp.where(left, d, hi)
+        lo, hi, c, d, fc, fd = carry
+        left = fc <= fd  # the minimum lies in [lo, d]: d ← c, and a new c
+        lo, hi = jnp.where(left, lo, c), jnp.where(left, d, hi)
+        new = jnp.where(left, hi - _INV_PHI * (hi - lo), lo + _INV_PHI * (hi - lo))
+        f_new = f(new)
+        c, fc, d, fd = (jnp.where(left, new, d), jnp.where(left, f_new, fd),
+                        jnp.where(left, c, new), jnp.where(left, fc, f_new))
+        return lo, hi, c, d, fc, fd
 
-    lo, hi = jax.lax.fori_loop(0, GOLDEN_STEPS, body, (lo, hi))
+    lo, hi, c, d, fc, fd = jax.lax.fori_loop(
+        0, GOLDEN_STEPS, body, (lo, hi, c, d, f(c), f(d)))
     # The end points are candidates too: the bracket never evaluates them exactly.
-    cands = jnp.stack([jnp.zeros(n), (lo + hi) / 2, jnp.ones(n)])
-    vals = jax.vmap(f)(cands)
+    f0, f1 = f(jnp.zeros(n)), f(jnp.ones(n))
+    cands = jnp.stack([jnp.zeros(n), c, d, jnp.ones(n)])
+    vals = jnp.stack([f0, fc, fd, f1])
     best = jnp.argmin(vals, axis=0)
     return (
         jnp.take_along_axis(cands, best[None], 0)[0],
@@ -97,6 +105,7 @@ def swept_sphere(
     broad_phase: bool = True,
     max_boxes: int = 16,
     max_cylinders: int = 16,
+    first_contact: bool = True,
 ) -> tuple[jax.Array, jax.Array]:
     """Does a sphere moved from ``p0 [3]`` to ``p1 [3]`` touch an obstacle or the ground?
 
@@ -106,10 +115,13 @@ def swept_sphere(
       radius: sphere radius (m).
       broad_phase: restrict to the obstacles within reach of the segment (exact while no
         more than ``max_boxes`` / ``max_cylinders`` are that close; see ``scenes.nearby``).
+      first_contact: also find where along the segment the first contact is (a
+        bisection); False skips it and returns ``t_hit`` 0 on a hit.
 
     Returns:
       ``(hit [], t_hit [])``: whether it collides, and the first-contact fraction of the
-      segment in [0, 1] (1.0 when there is no hit; 0.0 when it starts in contact).
+      segment in [0, 1] (1.0 when there is no hit; 0.0 when it starts in contact, and
+      on any hit when ``first_contact`` is False).
     """
     p0 = jnp.asarray(p0, jnp.float32)
     p1 = jnp.asarray(p1, jnp.float32)
@@ -125,17 +137,20 @@ def swept_sphere(
 
     t_min, f_min = _segment_min(f, n)
     hit_obs = f_min <= radius
-    # First contact: f is non-increasing on [0, t_min], so bisect for f(t) = radius.
-    start_in = f(jnp.zeros(n)) <= radius
+    if first_contact:
+        # f is non-increasing on [0, t_min], so bisect for f(t) = radius.
+        start_in = f(jnp.zeros(n)) <= radius
 
-    def bisect(_, carry):
-        lo, hi = carry
-        mid = (lo + hi) / 2
-        inside = f(mid) <= radius
-        return jnp.where(inside, lo, mid), jnp.where(inside, mid, hi)
+        def bisect(_, carry):
+            lo, hi = carry
+            mid = (lo + hi) / 2
+            inside = f(mid) <= radius
+            return jnp.where(inside, lo, mid), jnp.where(inside, mid, hi)
 
-    _, t_first = jax.lax.fori_loop(0, BISECT_STEPS, bisect, (jnp.zeros(n), t_min))
-    t_obs = jnp.where(start_in, 0.0, jnp.where(hit_obs, t_first, 1.0))
+        _, t_first = jax.lax.fori_loop(0, BISECT_STEPS, bisect, (jnp.zeros(n), t_min))
+        t_obs = jnp.where(start_in, 0.0, jnp.where(hit_obs, t_first, 1.0))
+    else:
+        t_obs = jnp.where(hit_obs, 0.0, 1.0)
 
     # Ground plane: z(t) = radius crossing of a linear function.
     z0, z1 = p0[2], p1[2]

@@ -45,18 +45,22 @@ from uavjax.avoidance import (
     signed_angle_deg,
     update_flag,
 )
-from uavjax.collision import swept_sphere
+from uavjax.collision import box_sdf, cylinder_sdf, swept_sphere
 from uavjax.config import ConfigError, bounded
 from uavjax.dynamics import DynamicsConfig, DynState, make_dynamics, position, velocity
 from uavjax.dynamics import command_update as dyn_command_update
 from uavjax.rewards import RewardConfig, step_reward
-from uavjax.scenes import Scene, SceneConfig, make_scene_fn, sample_target
+from uavjax.scenes import Scene, SceneConfig, head, make_scene_fn, nearby, sample_target
 from uavjax.sensors import SensorConfig
 
 OBS_MODES = ("sensors", "depth")
 ACTION_SIZE = 3
 #: Number of range sensors (SPEC §3).
 NUM_RANGE = 12
+#: Obstacles (boxes, and cylinders apiece) the swept-sphere test takes from the shared broad
+#: phase: the nearest ones. Exact unless more lie within one step's reach of the UAV.
+COLLISION_CAPACITY = 8
+
 #: Every key of ``State.metrics``: reward terms, then per-step events (0/1).
 METRIC_NAMES = tuple(
     [f"reward/{k}" for k in ("yaw", "sec", "wander", "height", "progress", "arrival",
@@ -233,10 +237,56 @@ def build_env(cfg: EnvConfig, *, classifier: Classifier | None = None,
     def scene_of(sim: SimState) -> Scene:
         return shared_scene if sim.scene is None else sim.scene
 
-    def sense(scene: Scene, pos, heading, vel, target, init_distance, key):
-        """Features ``[F]``, range readings ``[12]`` (m), raster, overflow flag."""
+    def local_scene(scene: Scene, pos, reach=0.0):
+        """One broad phase per step, shared by the range sensors and the collision test.
+
+        The nearest ``sc.max_boxes`` / ``sc.max_cylinders`` obstacles within the sensor
+        range (or ``reach``, if longer) of ``pos``, nearest first, the overflow flag, and
+        whether it was cut at all (static: scenes within the capacity are used whole).
+        """
+        cut = sc.broad_phase and (scene.num_boxes > sc.max_boxes
+                                  or scene.num_cylinders > sc.max_cylinders)
+        if not cut:
+            return scene, jnp.zeros((), bool), False
+        local, over = nearby(scene, pos, jnp.maximum(sc.range, reach), sc.max_boxes,
+                             sc.max_cylinders)
+        return local, over, True
+
+    def collide(local: Scene, cut: bool, p0, p1):
+        """Swept sphere p0 → p1 against the nearest obstacles of ``local`` (around p1).
+
+        Every obstacle the sphere can touch lies within |p1 − p0| + r of p1; the flag says
+        when more than ``COLLISION_CAPACITY`` of a kind did, so some were not tested.
+        """
+        if not cut:  # the whole scene, unsorted: brute force (or its own cut)
+            hit, _ = swept_sphere(local, p0, p1, cfg.uav_radius,
+                                  broad_phase=sc.broad_phase, first_contact=False)
+            return hit, jnp.zeros((), bool)
+        near = head(local, COLLISION_CAPACITY, COLLISION_CAPACITY)
+        hit, _ = swept_sphere(near, p0, p1, cfg.uav_radius, broad_phase=False,
+                              first_contact=False)
+        reach = jnp.linalg.norm(p1 - p0) + cfg.uav_radius
+        over = jnp.zeros((), bool)
+        c = COLLISION_CAPACITY
+        if local.num_boxes > c:
+            over = over | (local.box_valid[c] & (box_sdf(
+                p1, local.box_center[c], local.box_half[c]) <= reach))
+        if local.num_cylinders > c:
+            over = over | (local.cyl_valid[c] & (cylinder_sdf(
+                p1, local.cyl_center[c], local.cyl_radius[c], local.cyl_height[c])
+                <= reach))
+        return hit, over
+
+    def sense(scene: Scene, local: Scene, local_overflow, pos, heading, vel, target,
+              init_distance, key):
+        """Features ``[F]``, range readings ``[12]`` (m), raster, overflow flag.
+
+        ``local`` (from ``local_scene`` at ``pos``) serves the range sensors; the depth
+        camera, with its longer range, runs its own broad phase on ``scene``.
+        """
         k_range, k_depth = jax.random.split(key)
-        readings, overflow = sensors_lib.range_readings(scene, pos, heading, sc, k_range)
+        readings, _ = sensors_lib.range_readings(local, pos, heading, sc, k_range)
+        overflow = local_overflow
         to_target = target - pos
         dist = jnp.linalg.norm(to_target)
         yaw = signed_angle_deg(heading, to_target)
@@ -288,8 +338,10 @@ def build_env(cfg: EnvConfig, *, classifier: Classifier | None = None,
         start = scene.start
         init_distance = jnp.linalg.norm(target - start)
         d = dyn.init(start, jnp.zeros(3))
-        feats, readings, raster, _, _, _ = sense(scene, start, d.heading, jnp.zeros(3),
-                                                 target, init_distance, k_sense)
+        local, local_over, _ = local_scene(scene, start)
+        feats, readings, raster, _, _, _ = sense(scene, local, local_over, start,
+                                                 d.heading, jnp.zeros(3), target,
+                                                 init_distance, k_sense)
         history = jnp.broadcast_to(feats, (ac.history, feature_size))
         says = verdict(scene, start, target, history)
         flag = update_flag(jnp.zeros((), bool), says, readings[sensors_lib.HORIZONTAL],
@@ -315,8 +367,9 @@ def build_env(cfg: EnvConfig, *, classifier: Classifier | None = None,
         p0 = position(sim.dyn)
         d = dyn.step(sim.dyn, v_cmd)
         p1 = position(d)
-        collided, _ = swept_sphere(scene, p0, p1, cfg.uav_radius,
-                                   max_boxes=sc.max_boxes, max_cylinders=sc.max_cylinders)
+        local, local_over, cut = local_scene(scene, p1, jnp.linalg.norm(p1 - p0)
+                                             + cfg.uav_radius)
+        collided, collide_over = collide(local, cut, p0, p1)
         out = (jnp.any(jnp.abs(p1[:2]) > scene.arena_half) | (p1[2] > scene.ceiling))
         # Arrival anywhere along the step: the closest point of the segment to the target.
         seg = p1 - p0
@@ -325,7 +378,9 @@ def build_env(cfg: EnvConfig, *, classifier: Classifier | None = None,
         arrived = jnp.linalg.norm(p0 + t * seg - sim.target) < cfg.arrival_radius
         vel = velocity(d)
         feats, readings, raster, overflow, dist, yaw = sense(
-            scene, p1, d.heading, vel, sim.target, sim.init_distance, k_sense)
+            scene, local, local_over, p1, d.heading, vel, sim.target, sim.init_distance,
+            k_sense)
+        overflow = overflow | collide_over
         history = jnp.concatenate([sim.history[1:], feats[None]])
         horizontal = readings[sensors_lib.HORIZONTAL]
         says = verdict(scene, p1, sim.target, history)

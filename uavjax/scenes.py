@@ -411,10 +411,38 @@ def sample_target(scene: Scene, key: jax.Array) -> jax.Array:
     lim = scene.arena_half - scene.target_clearance
     xy = jnp.clip(xy, -lim, lim)
     cands = jnp.concatenate([xy, z[:, None]], -1)
-    clear = jax.vmap(point_clearance, (None, 0))(scene, cands)
-    ok = clear >= scene.target_clearance
-    idx = jnp.where(jnp.any(ok), jnp.argmax(ok), jnp.argmax(clear))
+    # Squared distance to the nearest obstacle surface from outside (0 inside): the
+    # test "clearance ≥ c" needs no square roots and no signed inside distance.
+    sq = jax.vmap(_outside_sq, (None, 0))(scene, cands)
+    c = scene.target_clearance
+    ok = (sq >= c * c) & (sq > 0.0) & (z >= c)
+    idx = jnp.where(jnp.any(ok), jnp.argmax(ok), jnp.argmax(jnp.minimum(sq, z * z)))
     return cands[idx]
+
+
+def _squared_distances(scene: Scene, point: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Squared distance from ``point [3]`` to each box ``[Kb]`` and cylinder ``[Kc]``.
+
+    0 inside, +inf for padding. One coordinate at a time and no square roots for boxes
+    (no ``[K, 3]`` reductions): this is the cost of every broad phase and target draw.
+    """
+    c, h = scene.box_center, scene.box_half
+    gx = jnp.maximum(jnp.abs(point[0] - c[:, 0]) - h[:, 0], 0.0)
+    gy = jnp.maximum(jnp.abs(point[1] - c[:, 1]) - h[:, 1], 0.0)
+    gz = jnp.maximum(jnp.abs(point[2] - c[:, 2]) - h[:, 2], 0.0)
+    d2_box = jnp.where(scene.box_valid, gx * gx + gy * gy + gz * gz, jnp.inf)
+    dx = point[0] - scene.cyl_center[:, 0]
+    dy = point[1] - scene.cyl_center[:, 1]
+    radial = jnp.maximum(jnp.sqrt(dx * dx + dy * dy) - scene.cyl_radius, 0.0)
+    axial = jnp.maximum(point[2] - scene.cyl_height, 0.0) + jnp.maximum(-point[2], 0.0)
+    d2_cyl = jnp.where(scene.cyl_valid, radial * radial + axial * axial, jnp.inf)
+    return d2_box, d2_cyl
+
+
+def _outside_sq(scene: Scene, point: jax.Array) -> jax.Array:
+    """Squared distance from ``point [3]`` to the nearest obstacle, 0 inside one: ``[]``."""
+    d2_box, d2_cyl = _squared_distances(scene, point)
+    return jnp.minimum(jnp.min(d2_box, initial=jnp.inf), jnp.min(d2_cyl, initial=jnp.inf))
 
 
 def nearby(
@@ -427,7 +455,8 @@ def nearby(
     """Broad phase: the scene cut down to the obstacles closest to ``point [3]``.
 
     Keeps the ``max_boxes`` boxes and ``max_cylinders`` cylinders whose surface is nearest
-    to ``point``, marking invalid any farther than ``radius``. Every obstacle that a ray
+    to ``point``, nearest first (so ``head`` of the result is a tighter broad phase),
+    marking invalid any farther than ``radius``. Every obstacle that a ray
     of length ≤ ``radius`` from ``point`` (or a sphere swept within ``radius`` of it) can
     touch is kept as long as no more than the capacity lie within ``radius``; the returned
     ``overflow`` flag ``[]`` (bool) says when that did not hold, so callers can count it.
@@ -435,18 +464,7 @@ def nearby(
     """
     max_boxes = min(max_boxes, scene.num_boxes)
     max_cylinders = min(max_cylinders, scene.num_cylinders)
-    # Squared distances, one coordinate at a time: no sqrt and no [K, 3] reductions,
-    # which made this the dominant cost of the depth layout.
-    c, h = scene.box_center, scene.box_half
-    gx = jnp.maximum(jnp.abs(point[0] - c[:, 0]) - h[:, 0], 0.0)
-    gy = jnp.maximum(jnp.abs(point[1] - c[:, 1]) - h[:, 1], 0.0)
-    gz = jnp.maximum(jnp.abs(point[2] - c[:, 2]) - h[:, 2], 0.0)
-    d2_box = jnp.where(scene.box_valid, gx * gx + gy * gy + gz * gz, jnp.inf)
-    dx = point[0] - scene.cyl_center[:, 0]
-    dy = point[1] - scene.cyl_center[:, 1]
-    radial = jnp.maximum(jnp.sqrt(dx * dx + dy * dy) - scene.cyl_radius, 0.0)
-    axial = jnp.maximum(point[2] - scene.cyl_height, 0.0) + jnp.maximum(-point[2], 0.0)
-    d2_cyl = jnp.where(scene.cyl_valid, radial * radial + axial * axial, jnp.inf)
+    d2_box, d2_cyl = _squared_distances(scene, point)
     r2 = jnp.square(radius)
     neg_b, ib = jax.lax.top_k(-d2_box, max_boxes)
     neg_c, ic = jax.lax.top_k(-d2_cyl, max_cylinders)
@@ -465,6 +483,20 @@ def nearby(
         cyl_valid=in_c,
     )
     return sub, overflow
+
+
+def head(scene: Scene, max_boxes: int, max_cylinders: int) -> Scene:
+    """The first ``max_boxes`` boxes and ``max_cylinders`` cylinders of ``scene``.
+
+    Applied to the output of :func:`nearby` these are the nearest ones, so a caller that
+    needs a smaller reach than the one ``nearby`` was asked for can reuse its result.
+    """
+    nb, nc = min(max_boxes, scene.num_boxes), min(max_cylinders, scene.num_cylinders)
+    return scene.replace(
+        box_center=scene.box_center[:nb], box_half=scene.box_half[:nb],
+        box_valid=scene.box_valid[:nb], cyl_center=scene.cyl_center[:nc],
+        cyl_radius=scene.cyl_radius[:nc], cyl_height=scene.cyl_height[:nc],
+        cyl_valid=scene.cyl_valid[:nc])
 
 
 def scene_from_arrays(
