@@ -53,7 +53,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--obs", default=None, choices=("sensors", "depth"),
                    help="observation mode (default sensors)")
     p.add_argument("--avoidance", default="none",
-                   help="avoidance flag source: none | expert")
+                   help="avoidance flag source: none | expert | classifier:PATH (a "
+                   "classifier from python -m uavjax.classifier train: DDPG-H / TD3-H)")
     p.add_argument("--config", type=Path, help="YAML with train/agent/env sections")
     p.add_argument("--seed", type=int, help="PRNG seed (default 0)")
     p.add_argument("--total-episodes", type=int,
@@ -264,8 +265,10 @@ def main(argv: list[str] | None = None) -> int:
             raise ConfigError(f"--num-envs: must be >= 1, got {args.num_envs}")
         if args.total_episodes is not None and args.total_episodes < 1:
             raise ConfigError(f"--total-episodes: must be >= 1, got {args.total_episodes}")
-        if args.avoidance not in ("none", "expert"):
-            raise ConfigError(f"--avoidance: {args.avoidance!r} is not one of none, expert")
+        if (args.avoidance not in ("none", "expert")
+                and not args.avoidance.startswith("classifier:")):
+            raise ConfigError(f"--avoidance: {args.avoidance!r} is not one of none, "
+                              "expert, classifier:PATH")
         if args.resume:
             if args.run_dir is None:
                 raise ConfigError("--resume needs --run-dir")

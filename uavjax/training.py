@@ -108,6 +108,10 @@ def run_config(*, scene: str = "urban", algo: str = "td3", obs: str | None = Non
         raise ConfigError(f"avoidance: {avoidance!r} is not none, expert or "
                           "classifier:PATH")
     source = "classifier" if avoidance.startswith("classifier") else avoidance
+    if source == "classifier":  # an absolute path, so resume and evaluate find it
+        from uavjax.classifier import parse_avoidance  # noqa: PLC0415
+
+        avoidance = f"classifier:{parse_avoidance(avoidance)}"
     data["env"] = config_lib.merge(data["env"], {"avoidance": {"source": source}})
     from uavjax.env import env_config  # noqa: PLC0415 (env imports are heavy)
 
@@ -148,6 +152,13 @@ class Trainer(NamedTuple):
     obs_size: int
 
 
+def _classifier_for(cfg: RunConfig):
+    """-H runs (``avoidance: classifier:PATH``): the trained classifier; else None."""
+    from uavjax.classifier import classifier_for_run  # noqa: PLC0415
+
+    return classifier_for_run(cfg)
+
+
 def _encoder_for(cfg: RunConfig):
     """Depth mode: the frozen encoder (cached, or pre-trained now); else None."""
     from uavjax.encoder import encoder_for_env  # noqa: PLC0415 (only for depth runs)
@@ -158,7 +169,11 @@ def _encoder_for(cfg: RunConfig):
 def make_trainer(cfg: RunConfig, *, env: Env | None = None) -> Trainer:
     """Builds the env, agent, buffer and the jitted chunk for ``cfg``."""
     tc = cfg.train
-    env = env if env is not None else build_env(cfg.env, encoder=_encoder_for(cfg))
+    if env is None:
+        classifier = _classifier_for(cfg)
+        env = build_env(cfg.env, encoder=_encoder_for(cfg), classifier=classifier)
+        if classifier is not None:
+            classifier.check_env(env)
     benv = batch_env(env, tc.num_envs)
     agent = make_agent(cfg.agent, env.obs_size, env.action_size)
     n, a_dim = tc.num_envs, env.action_size

@@ -1,0 +1,527 @@
+"""The avoidance classifier (SPEC §9): a Flax MLP from the last 5 feature vectors to
+P(avoidance), its training on labelled groups, saving, loading and active labelling.
+
+``python -m uavjax.classifier train DATASET LABELS`` trains it on the groups of a dataset
+(:mod:`uavjax.collect`) and a label file (:mod:`uavjax.label`), reports held-out
+accuracy, precision, recall, F1 and the confusion matrix, and saves it; ``... eval
+CLASSIFIER DATASET LABELS`` scores a saved one on labelled groups. A -H run uses it with
+``python -m uavjax.train --avoidance classifier:PATH``: at every step the env feeds it the
+last 5 feature vectors and sets the flag f where P(avoidance) > 0.5.
+
+Model: the ``[5, F]`` features are flattened, standardised with the training rows' mean
+and standard deviation (stored with the parameters), then ``hidden`` Dense + ReLU layers
+and a Dense to one logit. Training: full-batch AdamW on the class-weighted binary cross
+entropy (each class carries half the weight, so a rare avoidance class is not ignored),
+``steps`` steps in one jitted ``lax.scan``. Rows are sample-weighted, so the shapes (and
+the compiled program) stay the same however many groups are labelled — what active
+labelling, which retrains after every few labels, needs. Held-out groups are whole
+*episodes* (a ``holdout`` share, drawn by ``seed``): groups of one flight look alike, so a
+random split of groups would flatter the scores.
+
+Saved classifiers are a directory: ``params/`` (orbax) and ``classifier.json`` (format,
+config, history, feature size and names, the dataset id, held-out metrics).
+:func:`load_classifier` returns a pure, jittable ``history [..., 5, F] -> P [...]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import shutil
+import sys
+import uuid
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from uavjax import config as config_lib
+from uavjax.config import ConfigError, bounded
+
+FORMAT = "uavjax-classifier/1"
+META_FILE = "classifier.json"
+PARAMS_DIR = "params"
+EXIT_BAD_INPUT = 2
+
+
+@dataclasses.dataclass(frozen=True)
+class ClassifierConfig:
+    """The MLP and its training (flags of ``python -m uavjax.classifier train``)."""
+
+    hidden: tuple[int, ...] = bounded((128, 64), 1, doc="hidden layer widths")
+    learning_rate: float = bounded(3e-3, 0.0, lo_open=True, doc="AdamW step size")
+    weight_decay: float = bounded(1e-3, 0.0, doc="AdamW weight decay")
+    steps: int = bounded(1500, 1, doc="full-batch gradient steps")
+    holdout: float = bounded(0.2, 0.0, 0.9, doc="share of episodes held out")
+    threshold: float = bounded(0.5, 0.0, 1.0, doc="P(avoidance) threshold")
+    seed: int = bounded(0, 0)
+
+
+class AvoidanceMLP(nn.Module):
+    """``[..., history, F]`` standardised features → ``[...]`` logit of P(avoidance)."""
+
+    hidden: Sequence[int]
+
+    @nn.compact
+    def __call__(self, x: jax.Array) -> jax.Array:
+        x = x.reshape(*x.shape[:-2], -1)
+        for i, width in enumerate(self.hidden):
+            x = nn.relu(nn.Dense(width, name=f"hidden_{i}")(x))
+        return nn.Dense(1, name="out")(x)[..., 0]
+
+
+def _standardise(params: Mapping[str, Any], x: jax.Array) -> jax.Array:
+    return (x - params["mean"]) / params["std"]
+
+
+def make_predict(cfg: ClassifierConfig):
+    """``predict(params, x [..., h, F]) -> P(avoidance) [...]``, pure and jittable."""
+    model = AvoidanceMLP(cfg.hidden)
+
+    def predict(params, x):
+        return jax.nn.sigmoid(model.apply({"params": params["mlp"]},
+                                          _standardise(params, x)))
+
+    return predict
+
+
+def make_fit(cfg: ClassifierConfig, shape: tuple[int, int]):
+    """``fit(x [N, h, F], y [N], weight [N], key) -> params``, jitted.
+
+    ``y`` is 0/1 (any value where ``weight`` is 0); ``weight`` is the per-row weight
+    (0 leaves the row out). The standardisation is over the rows with weight > 0.
+    """
+    model = AvoidanceMLP(cfg.hidden)
+    tx = optax.adamw(cfg.learning_rate, weight_decay=cfg.weight_decay)
+
+    @jax.jit
+    def fit(x, y, weight, key):
+        used = (weight > 0).astype(jnp.float32)
+        n = jnp.maximum(used.sum(), 1.0)
+        mean = jnp.einsum("n,nhf->hf", used, x) / n
+        var = jnp.einsum("n,nhf->hf", used, jnp.square(x - mean)) / n
+        std = jnp.maximum(jnp.sqrt(var), 1e-3)
+        mlp = model.init(key, jnp.zeros((1, *shape)))["params"]
+        xs = (x - mean) / std
+        w = weight / jnp.maximum(weight.sum(), 1e-9)
+
+        def loss_fn(mlp):
+            logit = model.apply({"params": mlp}, xs)
+            return jnp.sum(w * optax.sigmoid_binary_cross_entropy(logit, y))
+
+        def step(carry, _):
+            mlp, opt = carry
+            loss, grads = jax.value_and_grad(loss_fn)(mlp)
+            updates, opt = tx.update(grads, opt, mlp)
+            return (optax.apply_updates(mlp, updates), opt), loss
+
+        (mlp, _), losses = jax.lax.scan(step, (mlp, tx.init(mlp)), None,
+                                        length=cfg.steps)
+        return {"mlp": mlp, "mean": mean, "std": std}, losses[-1]
+
+    return fit
+
+
+def class_weights(y: np.ndarray) -> np.ndarray:
+    """``[N]`` row weights: each present class sums to ½ (0 where ``y < 0``)."""
+    y = np.asarray(y)
+    w = np.zeros(len(y), np.float32)
+    for c in (0, 1):
+        k = int((y == c).sum())
+        if k:
+            w[y == c] = 0.5 / k
+    return w
+
+
+def scores(y_true: np.ndarray, prob: np.ndarray, threshold: float = 0.5
+           ) -> dict[str, Any]:
+    """Accuracy, precision, recall, F1 and the confusion matrix of 0/1 labels.
+
+    ``confusion`` is ``[[tn, fp], [fn, tp]]`` (rows: true normal, avoidance; columns:
+    predicted). Precision, recall or F1 with a zero denominator are 0.
+    """
+    y = np.asarray(y_true).astype(bool)
+    pred = np.asarray(prob) > threshold
+    tp, fp = int((pred & y).sum()), int((pred & ~y).sum())
+    fn, tn = int((~pred & y).sum()), int((~pred & ~y).sum())
+    n = len(y)
+    precision = tp / (tp + fp) if tp + fp else 0.0
+    recall = tp / (tp + fn) if tp + fn else 0.0
+    f1 = 2 * precision * recall / (precision + recall) if precision + recall else 0.0
+    return {"n": n, "positives": int(y.sum()),
+            "accuracy": (tp + tn) / n if n else 0.0, "precision": precision,
+            "recall": recall, "f1": f1, "confusion": [[tn, fp], [fn, tp]]}
+
+
+def confusion_text(m: Mapping[str, Any]) -> str:
+    """The confusion matrix as a small table (rows true, columns predicted)."""
+    (tn, fp), (fn, tp) = m["confusion"]
+    w = max(9, len(str(max(tn, fp, fn, tp))) + 2)
+    return "\n".join([
+        "confusion matrix (rows: true label, columns: predicted)",
+        f"{'':>12}{'normal':>{w}}{'avoidance':>{w + 2}}",
+        f"{'normal':>12}{tn:>{w}}{fp:>{w + 2}}",
+        f"{'avoidance':>12}{fn:>{w}}{tp:>{w + 2}}",
+    ])
+
+
+def heldout_episodes(episode: np.ndarray, holdout: float, seed: int) -> np.ndarray:
+    """``[N]`` bool: rows of the episodes drawn (by ``seed``) to hold about ``holdout``
+    of the rows out. Whole episodes go one way, never split."""
+    episode = np.asarray(episode)
+    if holdout <= 0:
+        return np.zeros(len(episode), bool)
+    uniq = np.random.default_rng(seed).permutation(np.unique(episode))
+    counts = {e: int(c) for e, c in zip(*np.unique(episode, return_counts=True),
+                                        strict=True)}
+    out, total = set(), 0
+    for e in uniq.tolist():
+        if total >= holdout * len(episode):
+            break
+        out.add(e)
+        total += counts[e]
+    return np.isin(episode, list(out))
+
+
+def train_classifier(features: np.ndarray, y: np.ndarray, episode: np.ndarray,
+                     cfg: ClassifierConfig | None = None) -> tuple[Any, dict[str, Any]]:
+    """Trains on the labelled rows (``y`` 0/1; −1 rows are left out) outside the held-out
+    episodes; returns ``(params, report)`` with ``train`` and ``heldout`` scores.
+
+    Raises:
+      ConfigError: fewer than two labels of a class among the training rows.
+    """
+    cfg = cfg or ClassifierConfig()
+    features = np.asarray(features, np.float32)
+    y = np.asarray(y)
+    held = heldout_episodes(episode, cfg.holdout, cfg.seed) & (y >= 0)
+    train = (y >= 0) & ~held
+    y_train = np.where(train, y, -1)
+    for c, name in ((0, "normal"), (1, "avoidance")):
+        if int((y_train == c).sum()) < 2:
+            raise ConfigError(f"labels: {int((y_train == c).sum())} {name} groups to "
+                              "train on; need at least 2 of each class")
+    fit = make_fit(cfg, features.shape[1:])
+    params, loss = fit(jnp.asarray(features), jnp.asarray(np.maximum(y_train, 0),
+                                                          jnp.float32),
+                       jnp.asarray(class_weights(y_train)), jax.random.key(cfg.seed))
+    predict = jax.jit(make_predict(cfg))
+    prob = np.asarray(predict(params, jnp.asarray(features)))
+    report = {"train": scores(y[train], prob[train], cfg.threshold),
+              "final_loss": float(loss),
+              "train_episodes": int(len(np.unique(np.asarray(episode)[train]))),
+              "heldout_episodes": int(len(np.unique(np.asarray(episode)[held])))}
+    if held.any():
+        report["heldout"] = scores(y[held], prob[held], cfg.threshold)
+    return params, report
+
+
+class ActiveLearner:
+    """Retrains the classifier on a growing label set over a fixed pool of groups.
+
+    ``fit_predict(y [G])`` (−1 = not labelled) → ``P(avoidance) [G]`` for every group;
+    the compiled fit is reused for every label count (weights, not shapes, change).
+    """
+
+    def __init__(self, features: np.ndarray, cfg: ClassifierConfig | None = None,
+                 seed: int = 0):
+        self.cfg = cfg or dataclasses.replace(ClassifierConfig(), steps=400)
+        self.x = jnp.asarray(np.asarray(features, np.float32))
+        self.fit = make_fit(self.cfg, tuple(features.shape[1:]))
+        self.predict = jax.jit(make_predict(self.cfg))
+        self.key = jax.random.key(seed)
+
+    def fit_predict(self, y: np.ndarray) -> np.ndarray:
+        y = np.asarray(y)
+        params, _ = self.fit(self.x, jnp.asarray(np.maximum(y, 0), jnp.float32),
+                             jnp.asarray(class_weights(y)), self.key)
+        return np.asarray(self.predict(params, self.x))
+
+
+def uncertainty_order(prob: np.ndarray, labelled: np.ndarray) -> np.ndarray:
+    """Unlabelled group indices, the least sure (|p − 0.5| smallest) first."""
+    cand = np.flatnonzero(~np.asarray(labelled))
+    return cand[np.argsort(np.abs(np.asarray(prob)[cand] - 0.5), kind="stable")]
+
+
+# --------------------------------------------------------------------------- save/load
+
+
+def save_classifier(path: str | Path, params: Any, cfg: ClassifierConfig,
+                    meta: Mapping[str, Any], *, overwrite: bool = False) -> Path:
+    """Saves a classifier directory atomically (temporary sibling, then a rename).
+
+    ``meta`` must hold ``history`` and ``feature_size``.
+
+    Raises:
+      ConfigError: ``path`` exists and ``overwrite`` is False.
+    """
+    import orbax.checkpoint as ocp  # noqa: PLC0415 (heavy; only when saving)
+
+    path = Path(path).expanduser().resolve()
+    if path.exists() and not overwrite:
+        raise ConfigError(f"--out: {path} already exists (pass --overwrite to replace it)")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp-{uuid.uuid4().hex[:8]}")
+    try:
+        ckptr = ocp.Checkpointer(ocp.StandardCheckpointHandler())
+        ckptr.save(tmp / PARAMS_DIR, args=ocp.args.StandardSave(
+            jax.tree.map(jnp.asarray, params)))
+        ckptr.close()
+        full = {"format": FORMAT, "config": config_lib.to_dict(cfg), **meta}
+        (tmp / META_FILE).write_text(json.dumps(full, indent=2, sort_keys=True) + "\n")
+        if path.exists():
+            old = path.with_name(f".{path.name}.old-{uuid.uuid4().hex[:8]}")
+            os.replace(path, old)
+            os.replace(tmp, path)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+    return path
+
+
+def classifier_info(path: str | Path) -> dict[str, Any]:
+    """The ``classifier.json`` record of a saved classifier.
+
+    Raises:
+      ConfigError: ``path`` is not a saved classifier.
+    """
+    path = Path(path).expanduser()
+    meta_path = path / META_FILE
+    if not meta_path.is_file():
+        raise ConfigError(f"classifier: {path} is not a saved classifier (no "
+                          f"{META_FILE}); train one with python -m uavjax.classifier "
+                          "train DATASET LABELS")
+    try:
+        meta = json.loads(meta_path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise ConfigError(f"classifier: cannot read {meta_path} ({type(e).__name__})"
+                          ) from None
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+        raise ConfigError(f"classifier: {meta_path} is not a {FORMAT} record")
+    for key in ("history", "feature_size", "config"):
+        if key not in meta:
+            raise ConfigError(f"classifier: {meta_path} lacks {key!r}")
+    return meta
+
+
+class LoadedClassifier:
+    """A saved classifier as a pure function ``history [..., h, F] -> P(avoidance) [...]``
+    (the parameters are constants in it), with its ``history``, ``feature_size``,
+    ``path`` and ``info`` (the record)."""
+
+    def __init__(self, path: Path, params: Any, cfg: ClassifierConfig,
+                 info: dict[str, Any]):
+        self.path, self.params, self.cfg, self.info = path, params, cfg, info
+        self.history = int(info["history"])
+        self.feature_size = int(info["feature_size"])
+        self._predict = make_predict(cfg)
+
+    def __call__(self, history: jax.Array) -> jax.Array:
+        if tuple(history.shape[-2:]) != (self.history, self.feature_size):
+            raise ConfigError(
+                f"classifier: {self.path} takes [{self.history}, {self.feature_size}] "
+                f"features, got {list(history.shape[-2:])} (trained on another "
+                "observation mode?)")
+        return self._predict(self.params, history)
+
+    def check_env(self, env: Any) -> None:
+        """Raises ConfigError unless ``env`` keeps the history this classifier reads."""
+        h, f = env.config.avoidance.history, env.feature_size
+        if (h, f) != (self.history, self.feature_size):
+            raise ConfigError(
+                f"avoidance: classifier {self.path} takes {self.history} feature vectors "
+                f"of {self.feature_size} values, the env keeps {h} of {f} (collect the "
+                "groups from a baseline with the same observation settings)")
+
+
+def load_classifier(path: str | Path) -> LoadedClassifier:
+    """Loads a saved classifier (see :class:`LoadedClassifier`).
+
+    Raises:
+      ConfigError: one line, for a missing or bad path or unreadable parameters.
+    """
+    import orbax.checkpoint as ocp  # noqa: PLC0415
+
+    path = Path(path).expanduser().resolve()
+    info = classifier_info(path)
+    try:
+        cfg = config_lib.from_dict(ClassifierConfig, info["config"])
+    except ConfigError as e:
+        raise ConfigError(f"classifier: {path / META_FILE}: {e}") from None
+    h, f = int(info["history"]), int(info["feature_size"])
+    mlp = jax.eval_shape(AvoidanceMLP(cfg.hidden).init, jax.random.key(0),
+                         jnp.zeros((1, h, f)))["params"]
+    like = {"mlp": mlp, "mean": jax.ShapeDtypeStruct((h, f), jnp.float32),
+            "std": jax.ShapeDtypeStruct((h, f), jnp.float32)}
+    ckptr = ocp.Checkpointer(ocp.StandardCheckpointHandler())
+    try:
+        saved = ckptr.metadata(path / PARAMS_DIR).item_metadata.tree
+        shapes = {jax.tree_util.keystr(k): tuple(v.shape) for k, v in
+                  jax.tree_util.tree_flatten_with_path(saved)[0]}
+        wanted = {jax.tree_util.keystr(k): tuple(v.shape) for k, v in
+                  jax.tree_util.tree_flatten_with_path(like)[0]}
+        if shapes != wanted:
+            raise ConfigError(f"classifier: {path / PARAMS_DIR} does not match its "
+                              f"record ({META_FILE})")
+        tree = ckptr.restore(path / PARAMS_DIR, args=ocp.args.StandardRestore(like))
+    except ConfigError:
+        raise
+    except Exception as e:  # orbax raises many kinds; the user needs one line
+        first = (str(e).strip().splitlines() or [type(e).__name__])[0]
+        raise ConfigError(f"classifier: cannot restore {path / PARAMS_DIR}: {first}"
+                          ) from None
+    finally:
+        ckptr.close()
+    return LoadedClassifier(path, jax.tree.map(jnp.asarray, tree), cfg, info)
+
+
+def parse_avoidance(spec: str) -> Path | None:
+    """The path of ``classifier:PATH`` (checked to be a saved classifier); None for the
+    other sources.
+
+    Raises:
+      ConfigError: ``classifier`` without a path, or a path that is not a classifier.
+    """
+    if not spec.startswith("classifier"):
+        return None
+    if not spec.startswith("classifier:") or not spec.split(":", 1)[1]:
+        raise ConfigError("avoidance: 'classifier' needs a path: classifier:PATH (a "
+                          "directory written by python -m uavjax.classifier train)")
+    path = Path(spec.split(":", 1)[1]).expanduser().resolve()
+    classifier_info(path)
+    return path
+
+
+def classifier_for_run(run_cfg: Any) -> LoadedClassifier | None:
+    """The classifier a run's ``avoidance: classifier:PATH`` names; None otherwise."""
+    path = parse_avoidance(run_cfg.avoidance)
+    return None if path is None else load_classifier(path)
+
+
+# --------------------------------------------------------------------------- CLI
+
+
+def _labelled(dataset: str | Path, labels: str | Path):
+    from uavjax.collect import load_dataset
+    from uavjax.label import label_targets, read_labels
+
+    ds = load_dataset(dataset)
+    log = read_labels(labels, ds)
+    return ds, label_targets(log.labels, ds.num_groups), log
+
+
+def _print_scores(name: str, m: Mapping[str, Any]) -> None:
+    print(f"{name} ({m['n']} groups, {m['positives']} avoidance): accuracy "
+          f"{m['accuracy']:.3f}, precision {m['precision']:.3f}, recall "
+          f"{m['recall']:.3f}, F1 {m['f1']:.3f}")
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    ds, y, log = _labelled(args.dataset, args.labels)
+    fields: dict[str, Any] = {}
+    for name in ("holdout", "seed", "steps", "learning_rate", "weight_decay"):
+        if getattr(args, name) is not None:
+            fields[name] = getattr(args, name)
+    if args.hidden is not None:
+        try:
+            fields["hidden"] = [int(v) for v in args.hidden.split(",") if v.strip()]
+        except ValueError:
+            raise ConfigError(f"--hidden: expected widths like 128,64, got "
+                              f"{args.hidden!r}") from None
+    cfg = config_lib.from_dict(ClassifierConfig, fields)
+    out = Path(args.out) if args.out else ds.path / "classifier"
+    if out.exists() and not args.overwrite:
+        raise ConfigError(f"--out: {out} already exists (pass --overwrite to replace it)")
+    params, report = train_classifier(ds.arrays["features"], y, ds.arrays["episode"],
+                                      cfg)
+    n_lab = int((y >= 0).sum())
+    print(f"{n_lab} labelled groups of {ds.path} ({int((y == 1).sum())} avoidance, "
+          f"{int((y == 0).sum())} normal; {len(log.labels) - n_lab} skipped); "
+          f"{report['train_episodes']} episodes to train on, "
+          f"{report['heldout_episodes']} held out")
+    _print_scores("train", report["train"])
+    if "heldout" in report:
+        _print_scores("held-out", report["heldout"])
+        print(confusion_text(report["heldout"]))
+    else:
+        print("no held-out groups (--holdout 0)")
+    meta = {"history": int(ds.meta["history"]), "feature_size": int(
+        ds.meta["feature_size"]), "feature_names": ds.meta.get("feature_names"),
+        "dataset": ds.id, "dataset_path": str(ds.path.resolve()),
+        "labels": str(Path(args.labels).resolve()), "labels_source":
+        log.header.get("source"), "labelled": n_lab, **report}
+    path = save_classifier(out, params, cfg, meta, overwrite=args.overwrite)
+    print(f"saved {path}; train with: python -m uavjax.train --avoidance "
+          f"classifier:{path}")
+    return 0
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    clf = load_classifier(args.classifier)
+    ds, y, _ = _labelled(args.dataset, args.labels)
+    feats = ds.arrays["features"]
+    if feats.shape[1:] != (clf.history, clf.feature_size):
+        raise ConfigError(f"classifier: {clf.path} takes [{clf.history}, "
+                          f"{clf.feature_size}] features, {ds.path} has "
+                          f"{list(feats.shape[1:])}")
+    prob = np.asarray(jax.jit(clf)(jnp.asarray(feats)))
+    ok = y >= 0
+    m = scores(y[ok], prob[ok], clf.cfg.threshold)
+    _print_scores(f"{ds.path}", m)
+    print(confusion_text(m))
+    if args.json:
+        Path(args.json).write_text(json.dumps(m, indent=2) + "\n")
+    return 0
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line error (no usage block) and exit code 2."""
+
+    def error(self, message: str):
+        self.exit(EXIT_BAD_INPUT, f"error: {message} (see --help)\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="python -m uavjax.classifier", description=__doc__.split("\n\n")[0])
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    t = sub.add_parser("train", help="train on a dataset and its labels")
+    t.add_argument("dataset", type=Path, metavar="DATASET")
+    t.add_argument("labels", type=Path, metavar="LABELS")
+    t.add_argument("--out", type=Path, help="classifier directory (DATASET/classifier)")
+    t.add_argument("--overwrite", action="store_true")
+    t.add_argument("--holdout", type=float, help="share of episodes held out (0.2)")
+    t.add_argument("--seed", type=int, help="split and initialisation seed (0)")
+    t.add_argument("--steps", type=int, help="full-batch gradient steps (1500)")
+    t.add_argument("--learning-rate", type=float, dest="learning_rate")
+    t.add_argument("--weight-decay", type=float, dest="weight_decay")
+    t.add_argument("--hidden", help="hidden widths, e.g. 128,64")
+    e = sub.add_parser("eval", help="score a saved classifier on labelled groups")
+    e.add_argument("classifier", type=Path, metavar="CLASSIFIER")
+    e.add_argument("dataset", type=Path, metavar="DATASET")
+    e.add_argument("labels", type=Path, metavar="LABELS")
+    e.add_argument("--json", type=Path, help="also write the scores here")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return cmd_train(args) if args.command == "train" else cmd_eval(args)
+    except ConfigError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+if __name__ == "__main__":
+    sys.exit(main())
