@@ -34,7 +34,12 @@ from flax import struct
 from uavjax import config as config_lib
 from uavjax.config import ConfigError, bounded
 from uavjax.networks import Actor, CriticEnsemble
-from uavjax.replay import ReplayState, Transition, replay_sample
+from uavjax.replay import (
+    ReplayState,
+    Transition,
+    replay_sample,
+    replay_sample_sharded,
+)
 
 ALGOS = ("td3", "ddpg")
 
@@ -170,13 +175,30 @@ def _optimizer(lr: float, max_grad_norm: float | None) -> optax.GradientTransfor
     return optax.chain(optax.clip_by_global_norm(max_grad_norm), optax.adam(lr))
 
 
-def make_agent(cfg: AgentConfig, obs_dim: int, action_dim: int) -> Agent:
+def make_agent(
+    cfg: AgentConfig,
+    obs_dim: int,
+    action_dim: int,
+    *,
+    axis_name: str | None = None,
+    axis_size: int = 1,
+) -> Agent:
     """Builds the pure functions of a DDPG/TD3 agent.
 
     Args:
       cfg: validated config (static: changing it means building a new agent).
       obs_dim: observation size.
       action_dim: action size; actions live in ``[-1, 1]^action_dim``.
+      axis_name: data parallelism (:mod:`uavjax.sharding`): when given, ``update`` and
+        ``update_many`` run inside ``shard_map`` over this mesh axis of ``axis_size``
+        devices. Each device holds ``1 / axis_size`` of every batch (``update_many``
+        samples it from the device's shard of the buffer with
+        :func:`uavjax.replay.replay_sample_sharded`; the target-smoothing noise is drawn
+        for the whole batch and each device keeps its part); gradients and metrics are
+        averaged over the axis (``lax.pmean``) before the optimiser step, so the step is
+        that of the whole batch and the state stays identical on every device. None
+        (default): one device, no collective.
+      axis_size: number of devices along ``axis_name``.
 
     Metrics returned by ``update`` (scalars): ``critic_loss`` (sum over critics),
     ``actor_loss`` (``-mean Q_1(s, actor(s))`` with the updated critic, reported on
@@ -189,6 +211,13 @@ def make_agent(cfg: AgentConfig, obs_dim: int, action_dim: int) -> Agent:
     critic = CriticEnsemble(cfg.num_critics, cfg.critic_hidden)
     actor_tx = _optimizer(cfg.actor_lr, cfg.max_grad_norm)
     critic_tx = _optimizer(cfg.critic_lr, cfg.max_grad_norm)
+
+    def mean_over_devices(tree):
+        # The loss is a mean over the batch, and every device holds an equal part of
+        # it: the mean of the devices' gradients is the gradient of the whole batch.
+        if axis_name is None:
+            return tree
+        return jax.lax.pmean(tree, axis_name)
 
     def init(key: jax.Array) -> AgentState:
         k_actor, k_critic = jax.random.split(key)
@@ -224,7 +253,15 @@ def make_agent(cfg: AgentConfig, obs_dim: int, action_dim: int) -> Agent:
 
         next_action = actor.apply(state.actor_target, batch.next_obs)
         if cfg.target_noise > 0.0:  # static: DDPG compiles without the noise
-            noise = cfg.target_noise * jax.random.normal(key, next_action.shape)
+            if axis_name is None:
+                noise = jax.random.normal(key, next_action.shape)
+            else:  # the whole batch's noise, drawn alike everywhere; keep this part
+                part = next_action.shape[0]
+                noise = jax.random.normal(key, (part * axis_size, *next_action.shape[1:]))
+                noise = jax.lax.dynamic_slice_in_dim(
+                    noise, jax.lax.axis_index(axis_name) * part, part
+                )
+            noise = cfg.target_noise * noise
             noise = jnp.clip(noise, -cfg.target_noise_clip, cfg.target_noise_clip)
             next_action = jnp.clip(next_action + noise, -1.0, 1.0)
         next_q = critic.apply(state.critic_target, batch.next_obs, next_action)
@@ -238,6 +275,7 @@ def make_agent(cfg: AgentConfig, obs_dim: int, action_dim: int) -> Agent:
         (critic_loss, q), critic_grads = jax.value_and_grad(
             critic_loss_fn, has_aux=True
         )(state.critic_params)
+        critic_grads = mean_over_devices(critic_grads)
         critic_updates, critic_opt = critic_tx.update(
             critic_grads, state.critic_opt, state.critic_params
         )
@@ -251,6 +289,7 @@ def make_agent(cfg: AgentConfig, obs_dim: int, action_dim: int) -> Agent:
             actor_loss, actor_grads = jax.value_and_grad(actor_loss_fn)(
                 state.actor_params
             )
+            actor_grads = mean_over_devices(actor_grads)
             actor_updates, actor_opt = actor_tx.update(
                 actor_grads, state.actor_opt, state.actor_params
             )
@@ -277,6 +316,9 @@ def make_agent(cfg: AgentConfig, obs_dim: int, action_dim: int) -> Agent:
         actor_params, actor_opt, actor_target, critic_target, actor_loss = jax.lax.cond(
             is_delayed, delayed, skipped, None
         )
+        critic_loss, actor_loss, q_mean, target_q = mean_over_devices(
+            (critic_loss, actor_loss, jnp.mean(q), jnp.mean(target))
+        )
 
         new_state = AgentState(
             actor_params=actor_params,
@@ -290,8 +332,8 @@ def make_agent(cfg: AgentConfig, obs_dim: int, action_dim: int) -> Agent:
         metrics = {
             "critic_loss": critic_loss,
             "actor_loss": actor_loss,
-            "q_mean": jnp.mean(q),
-            "target_q": jnp.mean(target),
+            "q_mean": q_mean,
+            "target_q": target_q,
             "critic_grad_norm": optax.global_norm(critic_grads),
             "actor_updated": is_delayed.astype(jnp.float32),
             "nonfinite": ~(jnp.isfinite(critic_loss) & jnp.isfinite(actor_loss)),
@@ -303,7 +345,12 @@ def make_agent(cfg: AgentConfig, obs_dim: int, action_dim: int) -> Agent:
     ) -> tuple[AgentState, Metrics]:
         def body(state, key):
             k_sample, k_update = jax.random.split(key)
-            batch = replay_sample(replay_state, k_sample, cfg.batch_size)
+            if axis_name is None:
+                batch = replay_sample(replay_state, k_sample, cfg.batch_size)
+            else:
+                batch = replay_sample_sharded(
+                    replay_state, k_sample, cfg.batch_size, axis_name, axis_size
+                )
             return update(state, batch, k_update)
 
         state, metrics = jax.lax.scan(body, state, jax.random.split(key, num_updates))

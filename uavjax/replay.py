@@ -118,3 +118,31 @@ def replay_sample(state: ReplayState, key: jax.Array, batch_size: int) -> Any:
     """
     rows = jax.random.randint(key, (batch_size,), 0, jnp.maximum(state.size, 1))
     return jax.tree.map(lambda buf: buf[rows], state.data)
+
+
+def replay_sample_sharded(state: ReplayState, key: jax.Array, batch_size: int,
+                          axis_name: str, axis_size: int) -> Any:
+    """Inside ``shard_map``: this device's ``batch_size / axis_size`` rows of one batch.
+
+    ``state`` is this device's shard of a buffer split over ``axis_name`` (every shard
+    holds ``size`` rows). The same ``batch_size`` row indices as :func:`replay_sample`
+    draws are drawn on every device, and device ``d`` keeps the ``d``-th of
+    ``axis_size`` equal parts, as rows of its own shard: together the devices hold one
+    batch of ``batch_size`` rows, and with one device this is :func:`replay_sample`.
+
+    Args:
+      state: this device's shard of the buffer.
+      key: PRNG key, the same on every device.
+      batch_size: static size of the whole batch; divisible by ``axis_size``.
+      axis_name: the ``shard_map`` mesh axis the buffer is split over.
+      axis_size: number of devices along ``axis_name``.
+
+    Returns:
+      Pytree like the buffer's rows with leading dim ``[batch_size / axis_size]``.
+    """
+    if batch_size % axis_size:
+        raise ValueError(f"batch_size {batch_size} is not divisible by {axis_size}")
+    part = batch_size // axis_size
+    rows = jax.random.randint(key, (batch_size,), 0, jnp.maximum(state.size, 1))
+    rows = jax.lax.dynamic_slice_in_dim(rows, jax.lax.axis_index(axis_name) * part, part)
+    return jax.tree.map(lambda buf: buf[rows], state.data)

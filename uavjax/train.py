@@ -11,6 +11,13 @@ that checkpoint so no line is duplicated and none before it is lost.
 Overrides: any config field as ``section.key=value`` after the flags, e.g.
 ``python -m uavjax.train train.updates_per_iter=4 agent.batch_size=128
 env.rewards.kind=progress``.
+
+Devices and hosts: the envs, the replay buffer and every batch are sharded over all
+devices (``train.devices``, see :mod:`uavjax.sharding`); ``--distributed`` starts one of
+several processes through ``jax.distributed`` (:mod:`uavjax.distributed`), e.g.
+``--distributed --coordinator 10.0.0.1:1234 --num-processes 2 --process-id 0`` (or the
+environment variables ``JAX_COORDINATOR_ADDRESS``, ``JAX_NUM_PROCESSES``,
+``JAX_PROCESS_ID``); process 0 writes the run directory.
 """
 
 from __future__ import annotations
@@ -19,6 +26,7 @@ import argparse
 import csv
 import json
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -63,6 +71,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true",
                    help="continue the run in --run-dir from its last checkpoint")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--distributed", action="store_true",
+                   help="one of several processes (jax.distributed.initialize)")
+    p.add_argument("--coordinator", metavar="HOST:PORT",
+                   help="process 0's address (default $JAX_COORDINATOR_ADDRESS)")
+    p.add_argument("--num-processes", type=int,
+                   help="number of processes (default $JAX_NUM_PROCESSES)")
+    p.add_argument("--process-id", type=int,
+                   help="this process's index (default $JAX_PROCESS_ID)")
+    p.add_argument("--params-digest", type=Path, metavar="FILE",
+                   help="write a SHA-256 of this process's final parameters to FILE "
+                        "(FILE.<process> with several processes)")
     p.add_argument("overrides", nargs="*", metavar="KEY=VALUE")
     return p
 
@@ -113,46 +132,64 @@ def _summary(stats: dict[str, Any], out: dict[str, Any]) -> str:
             f"collision {pct(out['collision'])} out {pct(out['out_of_range'])}")
 
 
-def train(cfg, run_dir: Path, *, resume: bool = False, progress: bool = True) -> int:
-    """Runs (or resumes) training into ``run_dir``; returns a process exit code."""
+def train(cfg, run_dir: Path, *, resume: bool = False, progress: bool = True,
+          params_digest: Path | None = None) -> int:
+    """Runs (or resumes) training into ``run_dir``; returns a process exit code.
+
+    With several processes every process runs this same loop on the same gathered
+    statistics; only process 0 writes ``run_dir`` and prints the progress.
+    """
     from tqdm import tqdm
 
-    from uavjax.checkpoint import Checkpointer
+    from uavjax import distributed
     from uavjax.evaluation import OUTCOMES, evaluate_policy
     from uavjax.training import config_to_yaml_dict, make_trainer
 
     tc = cfg.train
+    primary = distributed.is_primary()
     trainer = make_trainer(cfg)
-    ckpt = Checkpointer(run_dir / "checkpoints")
+    sharded = trainer.shardings is not None
+    ckpt = distributed.make_checkpointer(run_dir / "checkpoints")
     ts = jax.jit(trainer.init)(jax.random.key(tc.seed))
     meta = {"chunk": 0, "episodes": 0, "ma_reward": None, "wall_s": 0.0}
     if resume:
-        if ckpt.latest_step() is None:
+        restored = distributed.restore_checkpoint(ckpt, ts, trainer.shardings)
+        if restored is None:
             print(f"note: no checkpoint in {run_dir}; starting from scratch",
                   file=sys.stderr)
         else:
-            ts, meta = ckpt.restore(ts)
+            ts, meta = restored
             print(f"resumed from chunk {meta['chunk']} ({meta['episodes']} episodes, "
                   f"{int(ts.env_steps)} env steps)")
-        _truncate_logs(run_dir, meta["chunk"])
-    else:
+        if primary:
+            _truncate_logs(run_dir, meta["chunk"])
+    elif primary:
         _write_atomic(run_dir / "config.yaml",
                       yaml.safe_dump(config_to_yaml_dict(cfg), sort_keys=False))
-    print(f"device: {jax.devices()[0].platform} ({jax.devices()[0].device_kind}); "
-          f"run dir: {run_dir}")
+    if primary:
+        dev = jax.devices()[0]
+        where = (f" × {trainer.num_devices}, sharded over {trainer.num_devices} devices"
+                 f" in {jax.process_count()} process(es)" if sharded else "")
+        print(f"device: {dev.platform} ({dev.device_kind}){where}; run dir: {run_dir}")
+
+    def save(step, meta):
+        distributed.save_checkpoint(ckpt, step, ts, meta, sharded)
 
     episodes_path = run_dir / "episodes.csv"
     new_file = not episodes_path.exists() or episodes_path.stat().st_size == 0
-    ep_file = episodes_path.open("a", newline="")
+    # Process 0 writes the logs; the other processes write theirs nowhere.
+    ep_file = episodes_path.open("a", newline="") if primary else open(os.devnull, "w")
     ep_writer = csv.writer(ep_file)
-    if new_file:
+    if new_file and primary:
         ep_writer.writerow(EPISODE_FIELDS)
-    metrics_file = (run_dir / "metrics.jsonl").open("a")
+    metrics_file = (run_dir / "metrics.jsonl").open("a") if primary else open(
+        os.devnull, "w")
 
     chunk, episodes, ma = meta["chunk"], meta["episodes"], meta["ma_reward"]
     wall0 = time.perf_counter() - meta["wall_s"]
     bar = tqdm(total=tc.total_episodes, initial=min(episodes, tc.total_episodes),
-               unit="ep", disable=not progress, dynamic_ncols=True, file=sys.stdout)
+               unit="ep", disable=not (progress and primary), dynamic_ncols=True,
+               file=sys.stdout)
     last_saved = chunk
     code = 0
     try:
@@ -161,7 +198,7 @@ def train(cfg, run_dir: Path, *, resume: bool = False, progress: bool = True) ->
             t0 = time.perf_counter()
             steps_before = int(ts.env_steps)
             new_ts, out = trainer.chunk(ts)
-            out = jax.device_get(out)
+            out = distributed.to_host(out)  # all envs' statistics, in every process
             dt = time.perf_counter() - t0
             chunk += 1
             losses = out["losses"]
@@ -222,20 +259,34 @@ def train(cfg, run_dir: Path, *, resume: bool = False, progress: bool = True) ->
             metrics_file.flush()
             ep_file.flush()
             bar.update(min(episodes, tc.total_episodes) - bar.n)
-            bar.write(_summary(stats, rates))
+            if primary:
+                bar.write(_summary(stats, rates))
             if chunk % tc.checkpoint_every == 0:
-                ckpt.save(chunk, ts, {"chunk": chunk, "episodes": episodes,
-                                      "ma_reward": ma, "wall_s": stats["wall_s"]})
+                save(chunk, {"chunk": chunk, "episodes": episodes, "ma_reward": ma,
+                             "wall_s": stats["wall_s"]})
                 last_saved = chunk
         if last_saved != chunk:
-            ckpt.save(chunk, ts, {"chunk": chunk, "episodes": episodes,
-                                  "ma_reward": ma,
-                                  "wall_s": time.perf_counter() - wall0})
+            save(chunk, {"chunk": chunk, "episodes": episodes, "ma_reward": ma,
+                         "wall_s": time.perf_counter() - wall0})
         bar.close()
         wall = time.perf_counter() - wall0
+        # The evaluation runs in process 0 on one device, from a host copy (gathered by
+        # every process: with several it is a collective).
+        actor_params = (distributed.to_host(ts.agent.actor_params) if sharded
+                        else ts.agent.actor_params)
+        if params_digest is not None:
+            digest = distributed.local_digest(
+                (ts.agent.actor_params, ts.agent.critic_params))
+            path = (params_digest if jax.process_count() == 1 else
+                    params_digest.with_name(f"{params_digest.name}."
+                                            f"{jax.process_index()}"))
+            _write_atomic(path, digest + "\n")
+            print(f"parameters (process {jax.process_index()}): sha256 {digest}")
+        if not primary:
+            return code
         print(f"trained {episodes} episodes, {int(ts.env_steps)} env steps in "
               f"{wall:.0f} s")
-        metrics, _ = evaluate_policy(trainer.env, trainer.act, ts.agent.actor_params,
+        metrics, _ = evaluate_policy(trainer.env, trainer.act, actor_params,
                                      tc.eval_trials, tc.eval_seed)
         metrics.update({"episodes": episodes, "env_steps": int(ts.env_steps),
                         "train_wall_s": wall, "algo": cfg.agent.algo,
@@ -252,14 +303,26 @@ def train(cfg, run_dir: Path, *, resume: bool = False, progress: bool = True) ->
         bar.close()
         ep_file.close()
         metrics_file.close()
-        ckpt.close()
+        if ckpt is not None:
+            ckpt.close()
     return code
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_intermixed_args(argv)
+    from uavjax import distributed, sharding
     from uavjax.training import run_config, run_config_from_dict
 
+    if args.distributed:  # before anything touches a device
+        try:
+            distributed.initialize(args.coordinator, args.num_processes, args.process_id)
+        except (ValueError, TypeError, RuntimeError) as e:
+            return _fail(f"--distributed: {str(e).splitlines()[0]}")
+    elif args.coordinator or args.num_processes is not None or (
+            args.process_id is not None):
+        return _fail("--coordinator, --num-processes and --process-id need --distributed")
+    primary = distributed.is_primary() if args.distributed else True
+    code = 0
     try:
         if args.num_envs is not None and args.num_envs < 1:
             raise ConfigError(f"--num-envs: must be >= 1, got {args.num_envs}")
@@ -288,14 +351,27 @@ def main(argv: list[str] | None = None) -> int:
             run_dir = args.run_dir or Path("runs") / (
                 f"{Path(args.scene).stem}-{cfg.agent.algo}-{cfg.env.obs}-"
                 f"s{cfg.train.seed}")
-            if run_dir.exists() and any(run_dir.iterdir()):
+            if primary and run_dir.exists() and any(run_dir.iterdir()):
                 raise ConfigError(f"--run-dir: {run_dir} already holds a run; pass "
                                   "--resume to continue it or choose another --run-dir")
-        run_dir.mkdir(parents=True, exist_ok=True)
+        devices = sharding.resolve_devices(cfg.train.devices)
+        sharding.check_divisible(cfg.train.num_envs, cfg.agent.batch_size,
+                                 cfg.train.buffer_capacity, len(devices))
+        if primary:
+            run_dir.mkdir(parents=True, exist_ok=True)
     except ConfigError as e:
-        return _fail(str(e))
+        code = _fail(str(e))
+    if args.distributed and jax.process_count() > 1:  # all stop if any failed
+        from jax.experimental import multihost_utils
+
+        codes = multihost_utils.process_allgather(np.int32(code))
+        if int(np.max(codes)) and not code:
+            code = _fail("another process failed to start", int(np.max(codes)))
+    if code:
+        return code
     try:
-        return train(cfg, run_dir, resume=args.resume, progress=not args.no_progress)
+        return train(cfg, run_dir, resume=args.resume, progress=not args.no_progress,
+                     params_digest=args.params_digest)
     except KeyboardInterrupt:
         print(f"\ninterrupted; resume with: python -m uavjax.train --resume --run-dir "
               f"{run_dir}", file=sys.stderr)

@@ -22,6 +22,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from uavjax import config as config_lib
+from uavjax import sharding
 from uavjax.agents import AgentConfig, AgentState, make_agent
 from uavjax.config import ConfigError, bounded
 from uavjax.encoder import EncoderConfig
@@ -47,6 +48,14 @@ class TrainConfig:
     eval_trials: int = bounded(100, 1, doc="evaluation trials at the end")
     eval_seed: int = bounded(12345, 0, doc="fixed seed of the evaluation targets")
     max_env_steps: int = bounded(0, 0, doc="also stop after this many env steps (0: off)")
+    devices: int | str = bounded(
+        "all", doc="devices the envs, buffer and batch are sharded over: all or a count")
+
+    def __post_init__(self):
+        if self.devices != "all" and not (
+                isinstance(self.devices, int) and self.devices >= 1):
+            raise ConfigError(f"devices: expected all or a count >= 1, got "
+                              f"{self.devices!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -150,6 +159,8 @@ class Trainer(NamedTuple):
     chunk: Any  # (TrainState) -> (TrainState, stats: dict of [chunk_iters, ...])
     act: Any  # (actor_params, obs) -> action, deterministic
     obs_size: int
+    num_devices: int = 1  # devices the chunk is sharded over (uavjax.sharding)
+    shardings: Any = None  # TrainState of NamedSharding when num_devices > 1, else None
 
 
 def _classifier_for(cfg: RunConfig):
@@ -167,8 +178,21 @@ def _encoder_for(cfg: RunConfig):
 
 
 def make_trainer(cfg: RunConfig, *, env: Env | None = None) -> Trainer:
-    """Builds the env, agent, buffer and the jitted chunk for ``cfg``."""
+    """Builds the env, agent, buffer and the jitted chunk for ``cfg``.
+
+    With more than one device (``train.devices``, :mod:`uavjax.sharding`) the chunk is a
+    ``shard_map`` over the mesh axis ``"envs"``: every device steps ``N / D`` envs, keeps
+    ``capacity / D`` replay rows and ``1 / D`` of every batch, and the gradients are
+    averaged across devices; ``init`` returns a state laid out as ``shardings`` says.
+
+    Raises:
+      ConfigError: when ``num_envs``, ``batch_size`` or ``buffer_capacity`` does not
+        divide by the number of devices.
+    """
     tc = cfg.train
+    devices = sharding.resolve_devices(tc.devices)
+    d = len(devices)
+    sharding.check_divisible(tc.num_envs, cfg.agent.batch_size, tc.buffer_capacity, d)
     if env is None:
         classifier = _classifier_for(cfg)
         env = build_env(cfg.env, encoder=_encoder_for(cfg), classifier=classifier)
@@ -177,6 +201,30 @@ def make_trainer(cfg: RunConfig, *, env: Env | None = None) -> Trainer:
     benv = batch_env(env, tc.num_envs)
     agent = make_agent(cfg.agent, env.obs_size, env.action_size)
     n, a_dim = tc.num_envs, env.action_size
+    if d == 1:
+        local_benv, local_agent = benv, agent
+
+        def part(x):  # this device's envs of a [N, ...] array: all of them
+            return x
+
+        def mean(x):  # mean over devices of a per-device mean
+            return x
+
+        def total(x):  # sum over devices
+            return x
+    else:
+        local_benv = batch_env(env, n // d)
+        local_agent = make_agent(cfg.agent, env.obs_size, env.action_size,
+                                 axis_name=sharding.AXIS, axis_size=d)
+
+        def part(x):
+            return sharding.local_part(x, n // d)
+
+        def mean(x):
+            return jax.lax.pmean(x, sharding.AXIS)
+
+        def total(x):
+            return jax.lax.psum(x, sharding.AXIS)
 
     def init(key: jax.Array) -> TrainState:
         k_agent, k_env, k_loop = jax.random.split(key, 3)
@@ -192,12 +240,13 @@ def make_trainer(cfg: RunConfig, *, env: Env | None = None) -> Trainer:
     def iteration(ts: TrainState, _):
         key, k_act, k_rand, k_upd = jax.random.split(ts.key, 4)
         obs = ts.env.obs
-        explore = jax.vmap(agent.explore, (None, 0, 0))(
-            ts.agent.actor_params, obs, jax.random.split(k_act, n))
-        random = jax.random.uniform(k_rand, (n, a_dim), minval=-1.0, maxval=1.0)
+        # Drawn for all N envs (the same on every device); each device keeps its own.
+        explore = jax.vmap(local_agent.explore, (None, 0, 0))(
+            ts.agent.actor_params, obs, part(jax.random.split(k_act, n)))
+        random = part(jax.random.uniform(k_rand, (n, a_dim), minval=-1.0, maxval=1.0))
         warm = ts.env_steps < tc.warmup_steps
         action = jnp.where(warm, random, explore)
-        nxt = benv.step(ts.env, action)
+        nxt = local_benv.step(ts.env, action)
         trans = Transition(obs=obs, action=action, reward=nxt.reward,
                            next_obs=nxt.info["final_obs"],
                            done=nxt.done.astype(jnp.float32))
@@ -206,7 +255,8 @@ def make_trainer(cfg: RunConfig, *, env: Env | None = None) -> Trainer:
         learn = (env_steps >= tc.warmup_steps) & (tc.updates_per_iter > 0)
 
         def do_update(agent_state):
-            return agent.update_many(agent_state, replay, k_upd, tc.updates_per_iter)
+            return local_agent.update_many(agent_state, replay, k_upd,
+                                           tc.updates_per_iter)
 
         def skip(agent_state):
             _, m = jax.eval_shape(do_update, agent_state)
@@ -228,22 +278,60 @@ def make_trainer(cfg: RunConfig, *, env: Env | None = None) -> Trainer:
             "timeout": nxt.truncated,
             "learning": learn,
             "losses": losses,
-            "reward_terms": {k: jnp.mean(v) for k, v in m.items()
+            "reward_terms": {k: mean(jnp.mean(v)) for k, v in m.items()
                              if k.startswith("reward/")},
-            "avoiding": jnp.mean(m["avoiding"]),
-            "nonfinite_action": jnp.sum(m["nonfinite_action"]),
-            "broadphase_overflow": jnp.sum(m["broadphase_overflow"]),
+            "avoiding": mean(jnp.mean(m["avoiding"])),
+            "nonfinite_action": total(jnp.sum(m["nonfinite_action"])),
+            "broadphase_overflow": total(jnp.sum(m["broadphase_overflow"])),
         }
         ts = ts.replace(agent=agent_state, replay=replay, env=nxt, key=key,
                         env_steps=env_steps, iteration=ts.iteration + 1)
         return ts, out
 
-    @jax.jit
-    def chunk(ts: TrainState):
-        return jax.lax.scan(iteration, ts, None, length=tc.chunk_iters)
+    if d == 1:
+        @jax.jit
+        def chunk(ts: TrainState):
+            return jax.lax.scan(iteration, ts, None, length=tc.chunk_iters)
 
-    return Trainer(config=cfg, env=env, init=init, chunk=chunk, act=agent.act,
-                   obs_size=env.obs_size)
+        return Trainer(config=cfg, env=env, init=init, chunk=chunk, act=agent.act,
+                       obs_size=env.obs_size)
+
+    mesh = sharding.make_mesh(devices)
+    specs = train_state_specs(jax.eval_shape(init, jax.random.key(0)))
+    per_env = sharding.P(None, sharding.AXIS)  # [chunk_iters, N]
+    out_specs = {k: per_env for k in ("finished", "episode_return", "episode_steps",
+                                      "arrived", "collided", "out_of_range", "timeout")}
+    out_specs.update(dict.fromkeys(("learning", "losses", "reward_terms", "avoiding",
+                                    "nonfinite_action", "broadphase_overflow"),
+                                   sharding.P()))
+    local_capacity = tc.buffer_capacity // d
+
+    def local_chunk(ts: TrainState):
+        # Inside shard_map each device sees its own capacity / D rows of the buffer.
+        ts = ts.replace(replay=ts.replay.replace(capacity=local_capacity))
+        ts, out = jax.lax.scan(iteration, ts, None, length=tc.chunk_iters)
+        return ts.replace(replay=ts.replay.replace(capacity=tc.buffer_capacity)), out
+
+    shardings = sharding.named_shardings(mesh, specs)
+    chunk = jax.jit(sharding.shard_map(local_chunk, mesh, (specs,), (specs, out_specs)))
+    return Trainer(config=cfg, env=env, init=jax.jit(init, out_shardings=shardings),
+                   chunk=chunk, act=agent.act, obs_size=env.obs_size, num_devices=d,
+                   shardings=shardings)
+
+
+def train_state_specs(ts: TrainState) -> TrainState:
+    """The ``PartitionSpec`` of every leaf of a sharded :class:`TrainState`.
+
+    The env batch and the replay rows are split on their leading axis over the mesh axis
+    ``"envs"``; the agent, the buffer's cursors (the same on every device, each device
+    adding N / D rows per iteration), the loop key and the counters are replicated.
+    """
+    return TrainState(
+        agent=sharding.replicated_specs(ts.agent),
+        replay=ts.replay.replace(data=sharding.leading_specs(ts.replay.data),
+                                 insert=sharding.P(), size=sharding.P()),
+        env=sharding.leading_specs(ts.env), key=sharding.P(), env_steps=sharding.P(),
+        iteration=sharding.P())
 
 
 def config_to_yaml_dict(cfg: RunConfig) -> dict[str, Any]:
