@@ -6,9 +6,11 @@ import pytest
 from uavjax.config import ConfigError
 from uavjax.scenes import (
     PRESETS,
+    build_grid,
     make_scene,
     make_scene_fn,
     nearby,
+    nearby_in_grid,
     point_clearance,
     sample_target,
     scene_config,
@@ -158,6 +160,56 @@ def test_nearby_keeps_every_obstacle_in_reach(name, preset_scenes):
         axial = max(0.0, 0.0) + np.maximum(p[2] - sd.cyl_height, 0)
         want_c = full_c & (np.hypot(radial, axial) <= 30.0)
         assert int(np.asarray(sub.cyl_valid[i]).sum()) == want_c.sum()
+
+
+def np_within(sd, p, radius):
+    """Independent NumPy sets of box and cylinder indices within ``radius`` of ``p``."""
+    gap = np.maximum(np.abs(p - sd.box_center) - sd.box_half, 0)
+    boxes = np.flatnonzero(sd.box_valid & (np.linalg.norm(gap, axis=-1) <= radius))
+    radial = np.maximum(np.linalg.norm(p[:2] - sd.cyl_center, axis=-1) - sd.cyl_radius, 0)
+    axial = np.maximum(p[2] - sd.cyl_height, 0) + max(-p[2], 0)
+    cyls = np.flatnonzero(sd.cyl_valid & (np.hypot(radial, axial) <= radius))
+    return boxes, cyls
+
+
+@pytest.mark.parametrize("name", PRESETS)
+def test_grid_broad_phase_equals_numpy(name, preset_scenes):
+    """Through the grid, the broad phase keeps exactly the obstacles within the radius —
+    also beyond the arena edge and for points on cell borders."""
+    s = preset_scenes[name]
+    sd = jax.device_get(s)
+    grid = build_grid(s, 35.0)
+    assert not bool(jnp.any(grid.overflow))
+    rng = np.random.default_rng(2)
+    pts = rng.uniform([-660, -660, 0], [660, 660, 60], size=(200, 3))
+    pts[:20, :2] = np.round(pts[:20, :2] / 20.0) * 20.0  # on cell corners
+    query = jax.jit(jax.vmap(nearby_in_grid, (None, None, 0, None, None, None)),
+                    static_argnums=(4, 5))
+    sub, overflow = query(s, grid, jnp.asarray(pts, jnp.float32), 35.0, 64, 64)
+    assert not bool(jnp.any(overflow))
+    sub = jax.device_get(sub)
+    for i, p in enumerate(pts):
+        boxes, cyls = np_within(sd, p, 35.0)
+        got_b = sub.box_center[i][sub.box_valid[i]]
+        np.testing.assert_allclose(np.sort(got_b, 0), np.sort(sd.box_center[boxes], 0))
+        got_c = sub.cyl_center[i][sub.cyl_valid[i]]
+        np.testing.assert_allclose(np.sort(got_c, 0), np.sort(sd.cyl_center[cyls], 0))
+    # A radius beyond the grid's reach is flagged, not silently cut.
+    _, over = nearby_in_grid(s, grid, jnp.zeros(3), 50.0, 16, 16)
+    assert bool(over)
+
+
+def test_grid_targets_equal_full_scene_targets(urban_scene):
+    grid = build_grid(urban_scene, 40.0)
+    keys = jax.random.split(jax.random.key(3), 256)
+    full = jax.jit(jax.vmap(sample_target, (None, 0)))(urban_scene, keys)
+    fast = jax.jit(jax.vmap(sample_target, (None, 0, None)))(urban_scene, keys, grid)
+    np.testing.assert_array_equal(np.asarray(full), np.asarray(fast))
+
+
+def test_build_grid_rejects_bad_sizes(urban_scene):
+    with pytest.raises(ValueError, match="reach and cell must be > 0"):
+        build_grid(urban_scene, 0.0)
 
 
 def test_nearby_reports_overflow(urban_scene):

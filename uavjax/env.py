@@ -50,7 +50,16 @@ from uavjax.config import ConfigError, bounded
 from uavjax.dynamics import DynamicsConfig, DynState, make_dynamics, position, velocity
 from uavjax.dynamics import command_update as dyn_command_update
 from uavjax.rewards import RewardConfig, step_reward
-from uavjax.scenes import Scene, SceneConfig, head, make_scene_fn, nearby, sample_target
+from uavjax.scenes import (
+    Scene,
+    SceneConfig,
+    build_grid,
+    head,
+    make_scene_fn,
+    nearby,
+    nearby_in_grid,
+    sample_target,
+)
 from uavjax.sensors import SensorConfig
 
 OBS_MODES = ("sensors", "depth")
@@ -237,7 +246,17 @@ def build_env(cfg: EnvConfig, *, classifier: Classifier | None = None,
     def scene_of(sim: SimState) -> Scene:
         return shared_scene if sim.scene is None else sim.scene
 
-    def local_scene(scene: Scene, pos, reach=0.0):
+    # The shared scene's broad phase is a table lookup: every obstacle within the sensor
+    # range plus two full-speed steps of any grid cell (random scenes use ``nearby``).
+    step_reach = (2 * float(jnp.hypot(dc.v_max_horizontal, dc.v_max_vertical))
+                  * dc.control_dt + cfg.uav_radius)
+    grid = None
+    if sc.broad_phase and not cfg.random_scene and (
+            shared_scene.num_boxes > sc.max_boxes
+            or shared_scene.num_cylinders > sc.max_cylinders):
+        grid = build_grid(shared_scene, sc.range + step_reach)
+
+    def local_scene(scene: Scene, pos, reach=0.0, shared=False):
         """One broad phase per step, shared by the range sensors and the collision test.
 
         The nearest ``sc.max_boxes`` / ``sc.max_cylinders`` obstacles within the sensor
@@ -248,8 +267,12 @@ def build_env(cfg: EnvConfig, *, classifier: Classifier | None = None,
                                   or scene.num_cylinders > sc.max_cylinders)
         if not cut:
             return scene, jnp.zeros((), bool), False
-        local, over = nearby(scene, pos, jnp.maximum(sc.range, reach), sc.max_boxes,
-                             sc.max_cylinders)
+        radius = jnp.maximum(sc.range, reach)
+        if shared and grid is not None:
+            local, over = nearby_in_grid(scene, grid, pos, radius, sc.max_boxes,
+                                         sc.max_cylinders)
+        else:
+            local, over = nearby(scene, pos, radius, sc.max_boxes, sc.max_cylinders)
         return local, over, True
 
     def collide(local: Scene, cut: bool, p0, p1):
@@ -334,11 +357,11 @@ def build_env(cfg: EnvConfig, *, classifier: Classifier | None = None,
         """A fresh episode: the scene (if random), a new target, the UAV at the start."""
         k_scene, k_target, k_sense, k_next = jax.random.split(key, 4)
         scene = scene_fn(k_scene) if cfg.random_scene else shared_scene
-        target = sample_target(scene, k_target)
+        target = sample_target(scene, k_target, None if cfg.random_scene else grid)
         start = scene.start
         init_distance = jnp.linalg.norm(target - start)
         d = dyn.init(start, jnp.zeros(3))
-        local, local_over, _ = local_scene(scene, start)
+        local, local_over, _ = local_scene(scene, start, shared=not cfg.random_scene)
         feats, readings, raster, _, _, _ = sense(scene, local, local_over, start,
                                                  d.heading, jnp.zeros(3), target,
                                                  init_distance, k_sense)
@@ -367,8 +390,8 @@ def build_env(cfg: EnvConfig, *, classifier: Classifier | None = None,
         p0 = position(sim.dyn)
         d = dyn.step(sim.dyn, v_cmd)
         p1 = position(d)
-        local, local_over, cut = local_scene(scene, p1, jnp.linalg.norm(p1 - p0)
-                                             + cfg.uav_radius)
+        local, local_over, cut = local_scene(
+            scene, p1, jnp.linalg.norm(p1 - p0) + cfg.uav_radius, shared=sim.scene is None)
         collided, collide_over = collide(local, cut, p0, p1)
         out = (jnp.any(jnp.abs(p1[:2]) > scene.arena_half) | (p1[2] > scene.ceiling))
         # Arrival anywhere along the step: the closest point of the segment to the target.

@@ -389,12 +389,16 @@ def point_clearance(scene: Scene, point: jax.Array) -> jax.Array:
 TARGET_CANDIDATES = 16
 
 
-def sample_target(scene: Scene, key: jax.Array) -> jax.Array:
+def sample_target(
+    scene: Scene, key: jax.Array, grid: SpatialGrid | None = None
+) -> jax.Array:
     """Draws a target ``[3]``: random bearing, distance and height per the scene's ranges.
 
     Never inside an obstacle: among ``TARGET_CANDIDATES`` draws, the first whose clearance
     is at least ``scene.target_clearance`` is taken (the clearest if none is, which for the
-    presets does not happen in practice; see tests).
+    presets does not happen in practice; see tests). With the scene's ``grid`` (whose
+    ``reach`` must be at least the target clearance) each candidate is checked against
+    its cell's obstacles only — the same answer, at a fraction of the cost.
     """
     k_a, k_d, k_z = jax.random.split(key, 3)
     n = TARGET_CANDIDATES
@@ -413,7 +417,10 @@ def sample_target(scene: Scene, key: jax.Array) -> jax.Array:
     cands = jnp.concatenate([xy, z[:, None]], -1)
     # Squared distance to the nearest obstacle surface from outside (0 inside): the
     # test "clearance ≥ c" needs no square roots and no signed inside distance.
-    sq = jax.vmap(_outside_sq, (None, 0))(scene, cands)
+    if grid is None:
+        sq = jax.vmap(_outside_sq, (None, 0))(scene, cands)
+    else:
+        sq = jax.vmap(lambda p: _outside_sq(grid_candidates(scene, grid, p)[0], p))(cands)
     c = scene.target_clearance
     ok = (sq >= c * c) & (sq > 0.0) & (z >= c)
     idx = jnp.where(jnp.any(ok), jnp.argmax(ok), jnp.argmax(jnp.minimum(sq, z * z)))
@@ -483,6 +490,130 @@ def nearby(
         cyl_valid=in_c,
     )
     return sub, overflow
+
+
+@struct.dataclass
+class SpatialGrid:
+    """A uniform 2-D grid over a fixed scene: per cell, every obstacle within ``reach``.
+
+    Built once on the host (:func:`build_grid`) for a scene shared by all envs, it turns
+    the broad phase from a distance to every obstacle plus ``top_k`` over hundreds of them
+    into a table lookup plus ``top_k`` over a few dozen (:func:`nearby_in_grid`).
+
+    Attributes:
+      boxes: ``[nx * ny, Cb]`` int32 indices of the boxes whose footprint lies within
+        ``reach`` (horizontally) of the cell, nearest first; −1 pads.
+      cylinders: ``[nx * ny, Cc]`` the same for cylinders.
+      overflow: ``[nx * ny]`` bool, True where more obstacles than the capacity were
+        within reach (then the nearest to the cell centre are kept).
+      origin: ``[2]`` lower corner of cell (0, 0).
+      cell: cell side (m), static.
+      shape: ``(nx, ny)``, static.
+      reach: horizontal distance the lists are complete for (m), static.
+    """
+
+    boxes: jax.Array
+    cylinders: jax.Array
+    overflow: jax.Array
+    origin: jax.Array
+    cell: float = struct.field(pytree_node=False)
+    shape: tuple[int, int] = struct.field(pytree_node=False)
+    reach: float = struct.field(pytree_node=False)
+
+
+def _cell_lists(gap2: np.ndarray, reach: float, capacity: int | None):
+    """Per cell (rows of ``gap2 [cells, K]``), indices within reach, nearest first."""
+    within = gap2 <= reach * reach
+    counts = within.sum(1)
+    cap = int(counts.max()) if capacity is None else int(capacity)
+    cap = max(cap, 1)
+    order = np.argsort(np.where(within, gap2, np.inf), axis=1, kind="stable")[:, :cap]
+    keep = np.take_along_axis(within, order, 1)
+    return np.where(keep, order, -1).astype(np.int32), counts > cap
+
+
+def build_grid(scene: Scene, reach: float, *, cell: float = 20.0,
+               capacity: int | None = None) -> SpatialGrid:
+    """The :class:`SpatialGrid` of a concrete (not traced) ``scene``, built with NumPy.
+
+    Args:
+      scene: one scene (its arrays are read with ``np.asarray``).
+      reach: the largest query radius the grid must answer exactly (m).
+      cell: cell side (m).
+      capacity: obstacles of each kind kept per cell; None keeps as many as the fullest
+        cell needs, so no cell overflows.
+    """
+    if reach <= 0 or cell <= 0:
+        raise ValueError(f"build_grid: reach and cell must be > 0, got {reach}, {cell}")
+    bc, bh = np.asarray(scene.box_center, np.float64), np.asarray(scene.box_half, np.float64)
+    bv = np.asarray(scene.box_valid)
+    cc, cr = np.asarray(scene.cyl_center, np.float64), np.asarray(scene.cyl_radius, np.float64)
+    cv = np.asarray(scene.cyl_valid)
+    lo = np.full(2, -float(scene.arena_half))
+    hi = -lo
+    if bv.any():
+        lo = np.minimum(lo, (bc[bv, :2] - bh[bv, :2]).min(0))
+        hi = np.maximum(hi, (bc[bv, :2] + bh[bv, :2]).max(0))
+    if cv.any():
+        lo = np.minimum(lo, (cc[cv] - cr[cv, None]).min(0))
+        hi = np.maximum(hi, (cc[cv] + cr[cv, None]).max(0))
+    # Beyond this margin every obstacle is farther than ``reach``: clamping is exact.
+    lo, hi = lo - reach, hi + reach
+    nx, ny = (int(np.ceil(v)) for v in (hi - lo) / cell)
+    ix, iy = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
+    centres = lo + (np.stack([ix.ravel(), iy.ravel()], -1) + 0.5) * cell  # [cells, 2]
+    half = cell / 2
+    gap = np.maximum(np.abs(centres[:, None] - bc[None, :, :2]) - half - bh[None, :, :2], 0)
+    gap2 = np.where(bv[None], (gap ** 2).sum(-1), np.inf)
+    boxes, over_b = _cell_lists(gap2, reach, capacity)
+    # Cylinder: distance from the cell square to the disc = gap to its centre − radius.
+    gap = np.maximum(np.abs(centres[:, None] - cc[None]) - half, 0)
+    gap_c = np.maximum(np.sqrt((gap ** 2).sum(-1)) - cr[None], 0)
+    gap2 = np.where(cv[None], gap_c ** 2, np.inf)
+    cyls, over_c = _cell_lists(gap2, reach, capacity)
+    return SpatialGrid(boxes=jnp.asarray(boxes), cylinders=jnp.asarray(cyls),
+                overflow=jnp.asarray(over_b | over_c), origin=jnp.asarray(lo, jnp.float32),
+                cell=float(cell), shape=(nx, ny), reach=float(reach))
+
+
+def nearby_in_grid(
+    scene: Scene,
+    grid: SpatialGrid,
+    point: jax.Array,
+    radius: float | jax.Array,
+    max_boxes: int,
+    max_cylinders: int,
+) -> tuple[Scene, jax.Array]:
+    """:func:`nearby` through a :class:`SpatialGrid` of the same ``scene``: the same result.
+
+    The cell of ``point`` lists every obstacle within ``grid.reach`` of it, so this equals
+    ``nearby(scene, point, radius, ...)`` whenever ``radius ≤ grid.reach`` and the cell
+    did not overflow; ``overflow`` is also set when either fails.
+    """
+    cand, cell_overflow = grid_candidates(scene, grid, point)
+    sub, overflow = nearby(cand, point, radius, max_boxes, max_cylinders)
+    return sub, overflow | cell_overflow | (radius > grid.reach)
+
+
+def grid_candidates(
+    scene: Scene, grid: SpatialGrid, point: jax.Array
+) -> tuple[Scene, jax.Array]:
+    """The obstacles listed in the grid cell of ``point [3]``, and that cell's overflow.
+
+    Every obstacle within ``grid.reach`` of ``point`` is among them (unless the flag is
+    set); the scene has ``Cb`` boxes and ``Cc`` cylinders, unsorted by distance to the point.
+    """
+    nx, ny = grid.shape
+    ij = jnp.floor((point[:2] - grid.origin) / grid.cell).astype(jnp.int32)
+    c = jnp.clip(ij[0], 0, nx - 1) * ny + jnp.clip(ij[1], 0, ny - 1)
+    ib, ic = grid.boxes[c], grid.cylinders[c]
+    sb, sc = jnp.maximum(ib, 0), jnp.maximum(ic, 0)
+    cand = scene.replace(
+        box_center=scene.box_center[sb], box_half=scene.box_half[sb],
+        box_valid=scene.box_valid[sb] & (ib >= 0), cyl_center=scene.cyl_center[sc],
+        cyl_radius=scene.cyl_radius[sc], cyl_height=scene.cyl_height[sc],
+        cyl_valid=scene.cyl_valid[sc] & (ic >= 0))
+    return cand, grid.overflow[c]
 
 
 def head(scene: Scene, max_boxes: int, max_cylinders: int) -> Scene:

@@ -34,12 +34,12 @@ class BatchEnv(NamedTuple):
 
 
 def reset_slots_for(num_envs: int) -> int:
-    """Default number of envs one reset pass re-draws: ``ceil(N / 16)``, at least 1.
+    """Default number of envs one reset pass re-draws: ``ceil(N / 64)``, at least 1.
 
-    Episodes last tens to hundreds of steps, so far fewer than N / 16 envs finish on a
+    Episodes last tens to hundreds of steps, so fewer than N / 64 envs finish on a
     typical step; when more do, the reset loop simply runs another pass.
     """
-    return max(1, -(-num_envs // 16))
+    return max(1, -(-num_envs // 64))
 
 
 def batch_env(env: Env, num_envs: int, *, auto_reset: bool = True,
