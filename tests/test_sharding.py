@@ -1,9 +1,10 @@
 """Sharding over devices (uavjax.sharding) against single-device computations.
 
-The tests marked ``two_devices`` need two CPU devices, which XLA makes only when
+The ``test_two_devices_*`` tests need two CPU devices, which XLA makes only when
 ``XLA_FLAGS=--xla_force_host_platform_device_count=2`` is set before jax starts; the
-rest of the suite runs on one device, so the runners below start them in a child pytest
-with that flag (here they are skipped unless two devices are present).
+rest of the suite runs on one device, so ``test_runner_in_a_child_process`` starts each
+in a child pytest with that flag (in a one-device process they are skipped). They
+compile the env step two ways, hence slow.
 """
 
 import os
@@ -28,30 +29,23 @@ from uavjax.wrappers import batch_env
 ROOT = Path(__file__).resolve().parents[1]
 TWO_DEVICES = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=2"}
 two_devices = pytest.mark.skipif(jax.device_count() < 2,
-                                 reason="needs 2 devices (run by the runners below)")
+                                 reason="needs 2 devices (run by test_runner_in_a_child_process)")
 P = sharding.P
 
 
-def _child(marks: str):
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["rollout", "chunk"])
+def test_runner_in_a_child_process(name):
+    """Runs ``test_two_devices_*{name}*`` in a child pytest with two CPU devices."""
     if jax.device_count() >= 2:
         pytest.skip("two devices here already: the tests run in this process")
     r = subprocess.run(
-        [sys.executable, "-m", "pytest", str(Path(__file__)), "-q", "-m", marks,
-         "-k", "two_devices", "-p", "no:cacheprovider", "-W", "ignore"],
+        [sys.executable, "-m", "pytest", str(Path(__file__)), "-q",
+         "-k", f"two_devices and {name}", "-p", "no:cacheprovider", "-W", "ignore"],
         cwd=ROOT, env=TWO_DEVICES, capture_output=True, text=True, timeout=900)
     tail = r.stdout[-4000:] + r.stderr[-2000:]
     assert r.returncode == 0, tail
-    assert " passed" in r.stdout and " skipped" not in r.stdout, tail
-
-
-def test_runner_two_devices():
-    """The fast two-device tests, in a child process with two CPU devices."""
-    _child("not slow")
-
-
-@pytest.mark.slow
-def test_runner_two_devices_slow():
-    _child("slow")
+    assert "1 passed" in r.stdout and " skipped" not in r.stdout, tail
 
 
 def test_devices_setting_is_validated():
@@ -109,6 +103,7 @@ def _host(tree):
 
 
 @two_devices
+@pytest.mark.slow
 def test_two_devices_sharded_rollout_equals_single_device():
     """N envs stepped as 2 × N/2 under shard_map equal N envs on one device, bit for bit
     where discrete and to float precision elsewhere, through episode ends and resets."""
@@ -199,7 +194,7 @@ def test_two_devices_sharded_chunk_matches_one_device_reference():
                 k_sample, k_update = jax.random.split(k)
                 rows = jax.random.randint(k_sample, (b,), 0, int(shards.size[0]))
                 rows = rows.reshape(d, b // d)  # device j keeps the j-th half
-                batch = jax.tree.map(lambda x: jnp.concatenate(
+                batch = jax.tree.map(lambda x, rows=rows: jnp.concatenate(
                     [x[j][rows[j]] for j in range(d)]), shards.data)
                 agent_state, m = update(agent_state, batch, k_update)
                 it_losses.append(m["critic_loss"])
