@@ -44,7 +44,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import gymnasium
 import jax
@@ -145,11 +145,59 @@ def _spaces(env: Env) -> tuple[spaces.Box, spaces.Box]:
     return obs, act
 
 
-def _outputs(state) -> dict[str, Any]:
-    """What crosses to the host each step (one transfer)."""
-    return {"obs": state.obs, "reward": state.reward, "done": state.done,
-            "truncated": state.truncated, "metrics": state.metrics,
-            "info": {k: state.info[k] for k in _INFO_KEYS}}
+class _Layout(NamedTuple):
+    """Where each output sits in the one float32 array a step sends to the host."""
+
+    fields: tuple[tuple[str, int, Any], ...]  # (name, size, dtype)
+
+    @classmethod
+    def of(cls, env: Env, final_obs: bool = False) -> _Layout:
+        example = jax.eval_shape(env.reset, jax.random.key(0))
+        fields = [("obs", env.obs_size, np.float32), ("reward", 1, np.float32),
+                  ("done", 1, bool), ("truncated", 1, bool)]
+        fields += [(f"metrics/{k}", 1, np.float32) for k in example.metrics]
+        fields += [(f"info/{k}", int(np.prod(example.info[k].shape)),
+                    example.info[k].dtype) for k in _INFO_KEYS]
+        if final_obs:
+            fields.append(("final_obs", env.obs_size, np.float32))
+        return cls(tuple(fields))
+
+    def pack(self, state, final_obs=None) -> jax.Array:
+        """``State`` (leading batch dims allowed) -> ``[..., F]`` float32."""
+        lead = state.obs.shape[:-1]
+        parts = []
+        for name, _, _ in self.fields:
+            if name == "final_obs":
+                x = final_obs
+            elif name.startswith("metrics/"):
+                x = state.metrics[name[8:]]
+            elif name.startswith("info/"):
+                x = state.info[name[5:]]
+            else:
+                x = getattr(state, name)
+            parts.append(jnp.reshape(x, (*lead, -1)).astype(jnp.float32))
+        return jnp.concatenate(parts, axis=-1)
+
+    def unpack(self, flat: np.ndarray) -> dict[str, Any]:
+        """``[..., F]`` -> ``{"obs", "reward", "done", "truncated", "metrics": {..},
+        "info": {..}, ["final_obs"]}`` as NumPy, scalars squeezed."""
+        out: dict[str, Any] = {"metrics": {}, "info": {}}
+        i = 0
+        for name, size, dtype in self.fields:
+            x = flat[..., i:i + size]
+            i += size
+            if size == 1 and name not in ("obs", "final_obs"):
+                x = x[..., 0]
+            if np.issubdtype(dtype, np.bool_):
+                x = x > 0.5
+            elif np.issubdtype(dtype, np.integer):
+                x = np.rint(x).astype(dtype)
+            group, _, key = name.partition("/")
+            if key:
+                out[group][key] = x
+            else:
+                out[name] = x
+        return out
 
 
 #: Jitted functions per wrapped env, so adapters over one env compile once:
@@ -165,33 +213,35 @@ def _jitted(env: Env, kind: Any, build: Callable[[], Any]) -> Any:
 
 
 def _single_fns(env: Env):
+    layout = _Layout.of(env)
+
     def reset(key):
         s = env.reset(key)
-        return s, _outputs(s)
+        return s, layout.pack(s)
 
     def step(state, action):
         s = env.step(state, action)
-        return s, _outputs(s)
+        return s, layout.pack(s)
 
-    return jax.jit(reset), jax.jit(step)
+    return jax.jit(reset), jax.jit(step), layout
 
 
 def _vector_fns(env: Env, benv):
+    layout = _Layout.of(env, final_obs=True)
+
     def reset(keys):  # as batch_env.reset, from given per-env keys
         s = jax.vmap(env.reset)(keys)
         s = s.replace(info={**s.info, "final_obs": s.obs})
-        return s, _outputs(s)
+        return s, layout.pack(s, s.obs)
 
     def reset_from_chain(state):
         return reset(state.sim.key)
 
     def step(state, action):
         s = benv.step(state, action)
-        out = _outputs(s)
-        out["final_obs"] = s.info["final_obs"]
-        return s, out
+        return s, layout.pack(s, s.info["final_obs"])
 
-    return jax.jit(reset), jax.jit(reset_from_chain), jax.jit(step)
+    return jax.jit(reset), jax.jit(reset_from_chain), jax.jit(step), layout
 
 
 class UAVEnv(gymnasium.Env):
@@ -218,8 +268,8 @@ class UAVEnv(gymnasium.Env):
             scene, obs, encoder=encoder, **make_env_kwargs)
         self.observation_space, self.action_space = _spaces(self.uav_env)
         self.render_mode = render_mode
-        self._reset, self._step = _jitted(self.uav_env, "single",
-                                          lambda: _single_fns(self.uav_env))
+        self._reset, self._step, self._layout = _jitted(
+            self.uav_env, "single", lambda: _single_fns(self.uav_env))
         self._state = None
         self._path: list[np.ndarray] = []
 
@@ -231,8 +281,8 @@ class UAVEnv(gymnasium.Env):
         if key is None:
             key = (_key(int(self.np_random.integers(_SEED_MOD))) if self._state is None
                    else self._state.sim.key)
-        self._state, out = self._reset(key)
-        out = jax.device_get(out)
+        self._state, flat = self._reset(key)
+        out = self._layout.unpack(np.asarray(flat))
         info = self._info(out)
         self._path = [info["position"]]
         return out["obs"], info
@@ -245,8 +295,8 @@ class UAVEnv(gymnasium.Env):
         if action.shape != (3,):
             raise ValueError(f"UAVEnv.step: action must have shape (3,), got "
                              f"{action.shape}")
-        self._state, out = self._step(self._state, jnp.asarray(action))
-        out = jax.device_get(out)
+        self._state, flat = self._step(self._state, jnp.asarray(action))
+        out = self._layout.unpack(np.asarray(flat))
         info = self._info(out)
         done, truncated = bool(out["done"]), bool(out["truncated"])
         if done or truncated:
@@ -311,7 +361,7 @@ class UAVVectorEnv(VectorEnv):
                                              self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.render_mode = None
-        self._reset, self._reset_chain, self._step = _jitted(
+        self._reset, self._reset_chain, self._step, self._layout = _jitted(
             self.uav_env, ("vector", self.num_envs),
             lambda: _vector_fns(self.uav_env, self.benv))
         self._keys = _KEYS
@@ -322,7 +372,7 @@ class UAVVectorEnv(VectorEnv):
         """All envs start new episodes: env i from seed ``seed + i`` (or ``seed[i]``)."""
         super().reset(seed=seed if isinstance(seed, int) else None)
         if seed is None and self._state is not None:
-            self._state, out = self._reset_chain(self._state)
+            self._state, flat = self._reset_chain(self._state)
         else:
             if seed is None:
                 seed = int(self.np_random.integers(_SEED_MOD))
@@ -336,8 +386,8 @@ class UAVVectorEnv(VectorEnv):
             if min(seeds) < 0:
                 raise ValueError(f"seed must be >= 0, got {min(seeds)}")
             keys = self._keys(np.asarray([s % _SEED_MOD for s in seeds], np.uint32))
-            self._state, out = self._reset(keys)
-        out = jax.device_get(out)
+            self._state, flat = self._reset(keys)
+        out = self._layout.unpack(np.asarray(flat))
         return out["obs"], self._info(out)
 
     def step(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
@@ -349,8 +399,8 @@ class UAVVectorEnv(VectorEnv):
         if actions.shape != (self.num_envs, 3):
             raise ValueError(f"UAVVectorEnv.step: actions must have shape "
                              f"({self.num_envs}, 3), got {actions.shape}")
-        self._state, out = self._step(self._state, jnp.asarray(actions))
-        out = jax.device_get(out)
+        self._state, flat = self._step(self._state, jnp.asarray(actions))
+        out = self._layout.unpack(np.asarray(flat))
         done = np.asarray(out["done"], bool)
         truncated = np.asarray(out["truncated"], bool)
         info = self._info(out)
