@@ -144,10 +144,11 @@ def make_checkpointer(directory):
     class PrimaryCheckpointer(Checkpointer):
         def __init__(self, directory, max_to_keep: int = 2):
             self.directory = Path(directory).resolve()
+            self.directory.mkdir(parents=True, exist_ok=True)  # orbax won't, here
             self.manager = ocp.CheckpointManager(
                 self.directory,
                 options=ocp.CheckpointManagerOptions(
-                    max_to_keep=max_to_keep, create=True,
+                    max_to_keep=max_to_keep, create=False,
                     multiprocessing_options=ocp.options.MultiprocessingOptions(
                         primary_host=0, active_processes={0})),
                 item_names=("state", "meta"))

@@ -471,8 +471,11 @@ def make_dynamics(cfg: DynamicsConfig) -> Dynamics:
     quad = cfg.model == "quadrotor"
     xml = quadrotor_mjcf(cfg) if quad else point_mass_mjcf(cfg)
     model = mujoco.MjModel.from_xml_string(xml)
-    mjx_model = mjx.put_model(model, impl="jax")
-    template = mjx.make_data(mjx_model, impl="jax")
+    # This process's first device: MJX's default, jax.devices()[0], belongs to process
+    # 0 in a multi-process (jax.distributed) run.
+    device = jax.local_devices()[0]
+    mjx_model = mjx.put_model(model, impl="jax", device=device)
+    template = mjx.make_data(mjx_model, impl="jax", device=device)
     dtype = template.qpos.dtype
     substeps, min_speed = cfg.substeps, cfg.heading_min_speed
     hover = jnp.full((4,), cfg.mass * cfg.gravity / 4.0, dtype)

@@ -159,8 +159,9 @@ def train(cfg, run_dir: Path, *, resume: bool = False, progress: bool = True,
                   file=sys.stderr)
         else:
             ts, meta = restored
-            print(f"resumed from chunk {meta['chunk']} ({meta['episodes']} episodes, "
-                  f"{int(ts.env_steps)} env steps)")
+            if primary:
+                print(f"resumed from chunk {meta['chunk']} ({meta['episodes']} "
+                      f"episodes, {int(ts.env_steps)} env steps)")
         if primary:
             _truncate_logs(run_dir, meta["chunk"])
     elif primary:
