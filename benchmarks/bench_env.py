@@ -47,14 +47,14 @@ import jax.numpy as jnp
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common as common  # noqa: E402
 
+from uavjax import collision, raycast  # noqa: E402
 from uavjax import env as env_lib  # noqa: E402
-from uavjax import raycast  # noqa: E402
 from uavjax import sensors as sensors_lib  # noqa: E402
 from uavjax.avoidance import expert_says_avoid  # noqa: E402
 from uavjax.collision import swept_sphere  # noqa: E402
 from uavjax.dynamics import bare_step, make_dynamics, position  # noqa: E402
 from uavjax.env import make_env  # noqa: E402
-from uavjax.scenes import nearby, sample_target  # noqa: E402
+from uavjax.scenes import head, nearby, nearby_in_grid, sample_target  # noqa: E402
 from uavjax.wrappers import batch_env  # noqa: E402
 
 #: The issue's target: sensors mode (point mass) at 4096 envs ≤ this × bare mjx.step.
@@ -216,26 +216,38 @@ def pieces(env, dyn, state, args) -> list[dict[str, Any]]:
     mb, mc = sc.max_boxes, sc.max_cylinders
     bare = _bare_fn(dyn)
 
-    def collide(a, b):
+    grid = env.grid
+    range_reach = jnp.full((n,), sc.range)
+    kb, kc = scene.num_boxes, scene.num_cylinders
+    cap = env_lib.COLLISION_CAPACITY
+
+    def broad(p, r):  # the whole-scene broad phase (random scenes use it)
+        return jax.vmap(lambda p, r: nearby(scene, p, r, mb, mc))(p, r)
+
+    def local(p, r):  # what the env does for the shared scene
+        if grid is None:
+            return broad(p, r)
+        return jax.vmap(lambda p, r: nearby_in_grid(scene, grid, p, r, mb, mc))(p, r)
+
+    loc, _ = jax.jit(local)(p1, jnp.maximum(range_reach, reach))
+
+    def collide(sub, a, b):  # the env's narrow phase: the nearest cap + cap obstacles
+        return jax.vmap(
+            lambda sub, a, b: swept_sphere(
+                head(sub, cap, cap), a, b, cfg.uav_radius, broad_phase=False,
+                first_contact=False)
+        )(sub, a, b)
+
+    def collide_full(a, b):  # the library function on the whole scene, for comparison
         return jax.vmap(
             lambda a, b: swept_sphere(
                 scene, a, b, cfg.uav_radius, max_boxes=mb, max_cylinders=mc
             )
         )(a, b)
 
-    def broad(p, r):  # the whole sub-scene: returning only the flag lets XLA drop top_k
-        return jax.vmap(lambda p, r: nearby(scene, p, r, mb, mc))(p, r)
-
-    def forced_broad(p, h):  # the range sensors with the broad phase forced on
-        return raycast.cast_rays_with_overflow(
-            scene,
-            p,
-            sensors_lib.sensor_directions(h),
-            sc.range,
-            max_boxes=mb,
-            max_cylinders=mc,
-            broad_phase_min_rays=0,
-        )
+    def ranges_local(sub, p, h, k):
+        return jax.vmap(lambda s_, p, h, k: sensors_lib.range_readings(s_, p, h, sc, k))(
+            sub, p, h, k)
 
     def top_k(p):
         d_box = jnp.linalg.norm(p[:, None, :] - scene.box_center[None], axis=-1)
@@ -245,8 +257,6 @@ def pieces(env, dyn, state, args) -> list[dict[str, Any]]:
             jax.lax.top_k(-d_cyl, min(mc, scene.num_cylinders)),
         )
 
-    range_reach = jnp.full((n,), sc.range)
-    kb, kc = scene.num_boxes, scene.num_cylinders
     # How the library casts R rays per origin (the broad phase needs enough rays).
     min_rays = getattr(raycast, "BROAD_PHASE_MIN_RAYS", 0)
 
@@ -255,6 +265,8 @@ def pieces(env, dyn, state, args) -> list[dict[str, Any]]:
             return f"{rays} rays: broad phase + scan over {mb + mc} obstacles"
         return f"{rays} rays: brute force over all {kb + kc} obstacles"
 
+    cells = "" if grid is None else (
+        f" ({grid.boxes.shape[1]} + {grid.cylinders.shape[1]} listed per cell)")
     table = [
         ("bare mjx.step x substeps", "physics only: the reference", bare, (data,)),
         (
@@ -264,53 +276,59 @@ def pieces(env, dyn, state, args) -> list[dict[str, Any]]:
             (sim.dyn, v_cmd),
         ),
         (
-            "swept_sphere",
-            "broad phase + (30 golden + 24 bisection) x 32 obstacles",
-            collide,
-            (p0, p1),
+            "broad phase (env)",
+            ("grid lookup + top_k" + cells) if grid is not None
+            else "nearby(): distance to all + top_k",
+            local,
+            (p1, jnp.maximum(range_reach, reach)),
         ),
         (
-            "  its broad phase",
-            "nearby(): distance to all + top_k, reach |seg|+r",
+            "  nearby() on the whole scene",
+            f"distance to all {kb + kc} + top_k (random scenes)",
             broad,
-            (p0, reach),
-        ),
-        (
-            "range_readings",
-            casting(sensors_lib.NUM_RANGE_SENSORS),
-            jax.vmap(lambda p, h, k: sensors_lib.range_readings(scene, p, h, sc, k)),
-            (p0, heading, keys),
-        ),
-        (
-            "  nearby() at 30 m",
-            "the broad phase the range sensors would use"
-            if min_rays > sensors_lib.NUM_RANGE_SENSORS
-            else "their broad phase",
-            broad,
-            (p0, range_reach),
-        ),
-        *(
-            [
-                (
-                    "  12 rays, broad phase on",
-                    "cast_rays(..., broad_phase_min_rays=0): nearby() + scan over "
-                    f"{mb + mc}",
-                    forced_broad,
-                    (p0, heading),
-                )
-            ]
-            if min_rays > sensors_lib.NUM_RANGE_SENSORS
-            else []
+            (p1, range_reach),
         ),
         (
             "  lax.top_k alone",
             f"[N, {kb}] -> {min(mb, kb)} and [N, {kc}] -> {min(mc, kc)}",
             top_k,
-            (p0,),
+            (p1,),
         ),
         (
-            "sample_target",
-            f"16 candidates x point_clearance over all {kb + kc} obstacles",
+            "collision (env)",
+            f"swept sphere, {collision.GOLDEN_STEPS} golden steps x {cap} + {cap} "
+            "nearest",
+            collide,
+            (loc, p0, p1),
+        ),
+        (
+            "  swept_sphere(scene, ...)",
+            "the library call on the whole scene: own broad phase + first contact",
+            collide_full,
+            (p0, p1),
+        ),
+        (
+            "range sensors (env)",
+            f"12 rays x the {mb} + {mc} obstacles of the broad phase",
+            ranges_local,
+            (loc, p1, heading, keys),
+        ),
+        (
+            "  range_readings(scene, ...)",
+            casting(sensors_lib.NUM_RANGE_SENSORS),
+            jax.vmap(lambda p, h, k: sensors_lib.range_readings(scene, p, h, sc, k)),
+            (p1, heading, keys),
+        ),
+        (
+            "sample_target (env)",
+            "16 candidates x the obstacles of their grid cells" if grid is not None
+            else f"16 candidates x all {kb + kc} obstacles",
+            jax.vmap(lambda k: sample_target(scene, k, grid)),
+            (keys,),
+        ),
+        (
+            "  sample_target(scene, key)",
+            f"16 candidates x all {kb + kc} obstacles",
             jax.vmap(lambda k: sample_target(scene, k)),
             (keys,),
         ),
@@ -329,7 +347,7 @@ def pieces(env, dyn, state, args) -> list[dict[str, Any]]:
     ]
     if cfg.obs == "depth":
         table.insert(
-            6,
+            9,
             (
                 "depth_raster",
                 casting(sc.depth_height * sc.depth_width),
@@ -374,7 +392,7 @@ def _stubbed(names: tuple[str, ...]):
         readings = jnp.full((sensors_lib.NUM_RANGE_SENSORS,), cfg.range) + 0.0 * pos[0]
         return readings, jnp.zeros((), bool)
 
-    def fixed_target(scene, key):
+    def fixed_target(scene, key, grid=None):
         bearing = jax.random.uniform(key, (), maxval=2 * jnp.pi)
         return scene.start + jnp.stack(
             [300.0 * jnp.cos(bearing), 300.0 * jnp.sin(bearing), 10.0]

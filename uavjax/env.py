@@ -53,6 +53,7 @@ from uavjax.rewards import RewardConfig, step_reward
 from uavjax.scenes import (
     Scene,
     SceneConfig,
+    SpatialGrid,
     build_grid,
     head,
     make_scene_fn,
@@ -167,6 +168,8 @@ class Env(NamedTuple):
     step: Callable[[State, jax.Array], State]
     scene: Scene  # the shared scene (the first episode's when random_scene)
     scene_fn: Callable[[jax.Array], Scene]
+    # The shared scene's broad-phase grid (None with random scenes or no broad phase).
+    grid: SpatialGrid | None = None
 
 
 Classifier = Callable[[jax.Array], jax.Array]  # [history, F] -> P(avoidance) []
@@ -444,4 +447,4 @@ def build_env(cfg: EnvConfig, *, classifier: Classifier | None = None,
 
     return Env(config=cfg, obs_size=obs_size, feature_size=feature_size,
                action_size=ACTION_SIZE, reset=reset, step=step, scene=shared_scene,
-               scene_fn=scene_fn)
+               scene_fn=scene_fn, grid=grid)
