@@ -270,3 +270,26 @@ def test_trainer_finds_the_cached_encoder(saved16, tmp_path, monkeypatch):
     assert str(path).startswith(str(tmp_path))
     _copy(saved16[0], path)
     assert make_trainer(cfg).obs_size == 49
+
+
+def test_train_cli_keeps_a_copy_of_the_encoder(saved16, tmp_path):
+    """``--encoder DIR``: the run dir holds the encoder it used and config.yaml names it;
+    a bad DIR or a sensors run is a one-line error."""
+    import yaml
+
+    from uavjax.train import main
+
+    run = tmp_path / "run"
+    flags = ["--obs", "depth", "--num-envs", "2", "--total-episodes", "1",
+             "--no-progress", "env.sensors.depth_width=16", "env.sensors.depth_height=16",
+             "env.max_steps=3", "agent.actor_hidden=[8]", "agent.critic_hidden=[8]",
+             "agent.batch_size=4", "train.buffer_capacity=64", "train.warmup_steps=4",
+             "train.chunk_iters=2", "train.eval_trials=2"]
+    assert main([*flags, "--encoder", str(saved16[0]), "--run-dir", str(run)]) == 0
+    cfg = yaml.safe_load((run / "config.yaml").read_text())
+    assert cfg["encoder"]["path"] == str((run / "encoder").resolve())
+    assert (run / "encoder" / "encoder.json").read_bytes() == (
+        saved16[0] / "encoder.json").read_bytes()
+    assert main(["--encoder", str(tmp_path / "none"), "--run-dir", str(tmp_path / "r2")]) == 2
+    assert main(["--encoder", str(saved16[0]), "--run-dir", str(tmp_path / "r3")]) == 2
+    assert not (tmp_path / "r2").exists() and not (tmp_path / "r3").exists()

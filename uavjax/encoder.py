@@ -596,6 +596,26 @@ def encoder_for_env(
     if env_cfg.obs != "depth":
         return None
     log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
+    path = resolve_encoder(env_cfg, cfg, progress=progress, log=log)
+    apply_fn, _ = load_encoder(path)
+    log(f"encoder: {path}")
+    return apply_fn
+
+
+def resolve_encoder(
+    env_cfg: Any,
+    cfg: EncoderConfig | None = None,
+    *,
+    progress: bool | None = None,
+    log: Callable[[str], None] | None = None,
+) -> Path:
+    """Where the encoder of a depth-mode env is: ``cfg.path``, or the cache entry,
+    pre-trained into the cache now when there is none. Checks its raster size.
+
+    Raises:
+      ConfigError: a bad ``cfg.path``, or a saved encoder of another raster size.
+    """
+    log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
     cfg = cfg if cfg is not None else encoder_config()
     sc = env_cfg.sensors
     if cfg.path:
@@ -624,6 +644,4 @@ def encoder_for_env(
             f"encoder: {path} encodes {meta['height']}x{meta['width']} rasters but the "
             f"env renders {sc.depth_height}x{sc.depth_width} (env.sensors.depth_*)"
         )
-    apply_fn, _ = load_encoder(path)
-    log(f"encoder: {path}")
-    return apply_fn
+    return path

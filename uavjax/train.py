@@ -71,6 +71,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true",
                    help="continue the run in --run-dir from its last checkpoint")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--encoder", type=Path, metavar="DIR",
+                   help="depth mode: a saved encoder to use (default: the cached one "
+                        "for the scene, pre-trained on first use); the run dir keeps "
+                        "a copy")
     p.add_argument("--distributed", action="store_true",
                    help="one of several processes (jax.distributed.initialize)")
     p.add_argument("--coordinator", metavar="HOST:PORT",
@@ -165,6 +169,8 @@ def train(cfg, run_dir: Path, *, resume: bool = False, progress: bool = True,
         if primary:
             _truncate_logs(run_dir, meta["chunk"])
     elif primary:
+        if cfg.env.obs == "depth":
+            cfg = bundle_encoder(cfg, run_dir)
         _write_atomic(run_dir / "config.yaml",
                       yaml.safe_dump(config_to_yaml_dict(cfg), sort_keys=False))
     if primary:
@@ -309,6 +315,28 @@ def train(cfg, run_dir: Path, *, resume: bool = False, progress: bool = True,
     return code
 
 
+def bundle_encoder(cfg, run_dir: Path):
+    """Copies the run's depth encoder into ``run_dir/encoder`` and points the config at it.
+
+    The encoder is found (or pre-trained) as training would, so ``config.yaml`` names the
+    exact encoder the run used, and ``--resume`` and ``uavjax.evaluate`` load that copy
+    even if the cache changes or is deleted.
+    """
+    import dataclasses
+    import shutil
+
+    from uavjax.encoder import resolve_encoder
+
+    src = resolve_encoder(cfg.env, cfg.encoder)
+    dst = (run_dir / "encoder").resolve()
+    if src.resolve() != dst:
+        tmp = dst.with_name("encoder.partial")
+        shutil.rmtree(tmp, ignore_errors=True)
+        shutil.copytree(src, tmp)
+        os.replace(tmp, dst)
+    return dataclasses.replace(cfg, encoder=dataclasses.replace(cfg.encoder, path=str(dst)))
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_intermixed_args(argv)
     from uavjax import distributed, sharding
@@ -345,10 +373,19 @@ def main(argv: list[str] | None = None) -> int:
             cfg = run_config_from_dict(data)
             run_dir = args.run_dir
         else:
+            overrides = list(args.overrides)
+            if args.encoder is not None:
+                if not (args.encoder / "encoder.json").is_file():
+                    raise ConfigError(f"--encoder: {args.encoder} is not a saved encoder "
+                                      "(no encoder.json; see python -m "
+                                      "uavjax.pretrain_encoder --out DIR)")
+                overrides.append(f"encoder.path={args.encoder.resolve()}")
             cfg = run_config(scene=args.scene, algo=args.algo, obs=args.obs,
                              avoidance=args.avoidance, config=args.config,
-                             overrides=args.overrides, num_envs=args.num_envs,
+                             overrides=overrides, num_envs=args.num_envs,
                              seed=args.seed, total_episodes=args.total_episodes)
+            if args.encoder is not None and cfg.env.obs != "depth":
+                raise ConfigError("--encoder: only for --obs depth")
             run_dir = args.run_dir or Path("runs") / (
                 f"{Path(args.scene).stem}-{cfg.agent.algo}-{cfg.env.obs}-"
                 f"s{cfg.train.seed}")
