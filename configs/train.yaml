@@ -12,3 +12,4 @@ ma_alpha: 0.05            # ma-reward ← (1 − α)·ma + α·episode return (p
 eval_trials: 100          # evaluation trials after training (SPEC §10)
 eval_seed: 12345          # fixed evaluation seed
 max_env_steps: 0          # also stop after this many env steps (0: no limit)
+devices: all              # shard the envs, replay buffer and batch over all devices, or a count
