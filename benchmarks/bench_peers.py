@@ -93,10 +93,18 @@ def peer_versions() -> dict[str, str]:
 
 
 # --------------------------------------------------------------------------- env steps
+#
+# Each contender is prepared (built, compiled, warmed up to steady state) as a
+# ``Contender``: ``call(carry) -> carry`` runs ``steps`` env steps. All contenders of one
+# mode are then timed in turns (``common.time_interleaved``), so a change in the load of
+# this shared machine hits all of them alike and their ratios stay fair.
 
 
-def time_uavjax(mode: str, n: int, k: int, repeats: int, warmup_steps: int
-                ) -> dict[str, Any]:
+class Contender(dict):
+    """A row of the table being prepared: ``call``, ``carry`` and the row's fields."""
+
+
+def prepare_uavjax(mode: str, n: int, k: int, warmup_steps: int) -> Contender:
     """uavjax ``batch_env`` at ``n`` envs: K steps per jitted ``lax.scan`` call."""
     env = make_env(SCENE, obs=mode)
     benv = batch_env(env, n)
@@ -108,15 +116,14 @@ def time_uavjax(mode: str, n: int, k: int, repeats: int, warmup_steps: int
         state, key, _, _ = run(carry)
         return state, key
 
-    timing, _ = common.time_calls(call, (state, jax.random.key(1)),
-                                  warmup=max(1, math.ceil(warmup_steps / k)),
-                                  repeats=repeats)
-    return {"side": "uavjax", "mode": mode, "num_envs": n, "steps_per_call": k,
-            "env_steps_per_s": n * k / timing.wall, "compile_s": compile_s,
-            "times": timing, "load_1min": _load()}
+    carry = (state, jax.random.key(1))
+    for _ in range(max(1, math.ceil(warmup_steps / k))):
+        carry = jax.block_until_ready(call(carry))
+    return Contender(call=call, carry=carry, side="uavjax", mode=mode, num_envs=n,
+                     steps_per_call=k, env_steps=n * k, compile_s=compile_s)
 
 
-def time_gym(mode: str, n: int, steps: int, repeats: int) -> dict[str, Any]:
+def prepare_gym(mode: str, n: int, steps: int) -> Contender:
     """uavjax through the gymnasium adapters, stepped from a Python loop."""
     import uavjax.gym as ugym  # noqa: PLC0415
 
@@ -125,30 +132,29 @@ def time_gym(mode: str, n: int, steps: int, repeats: int) -> dict[str, Any]:
         env = ugym.UAVEnv(SCENE, mode)
         env.reset(seed=0)
 
-        def run(_):
+        def call(carry):
             for a in rng.uniform(-1, 1, (steps, 3)).astype(np.float32):
                 _, _, term, trunc, _ = env.step(a)
                 if term or trunc:
                     env.reset()
+            return carry
     else:
         env = ugym.UAVVectorEnv(n, SCENE, mode)
         env.reset(seed=0)
 
-        def run(_):
+        def call(carry):
             for a in rng.uniform(-1, 1, (steps, n, 3)).astype(np.float32):
                 env.step(a)
+            return carry
 
     t0 = time.perf_counter()
-    run(None)  # compiles, and reaches steady state
-    first = time.perf_counter() - t0
-    timing, _ = common.time_calls(run, None, warmup=0, repeats=repeats)
-    return {"side": "uavjax-gymnasium", "mode": mode, "num_envs": n,
-            "steps_per_call": steps, "env_steps_per_s": n * steps / timing.wall,
-            "first_call_s": first, "times": timing, "load_1min": _load()}
+    call(None)  # compiles, and reaches steady state
+    return Contender(call=call, carry=None, side="uavjax-gymnasium", mode=mode,
+                     num_envs=n, steps_per_call=steps, env_steps=n * steps,
+                     first_call_s=time.perf_counter() - t0)
 
 
-def time_pybullet(mode: str, steps: int, repeats: int, threads: int
-                  ) -> dict[str, Any]:
+def prepare_pybullet(mode: str, steps: int, threads: int) -> Contender:
     """The PyBullet reference env, one UAV, random actions, reset on episode end."""
     from uavjax.pybullet_ref import PyBulletUAVEnv  # noqa: PLC0415
 
@@ -157,21 +163,37 @@ def time_pybullet(mode: str, steps: int, repeats: int, threads: int
     load_s = time.perf_counter() - t0
     env.reset(seed=0)
     rng = np.random.default_rng(0)
-    episodes = [0]
+    row = Contender(side="pybullet", mode=mode, num_envs=1, steps_per_call=steps,
+                    env_steps=steps, ray_threads=threads, scene_load_s=load_s,
+                    episodes=0, bodies=env.num_bodies)
 
-    def run(_):
+    def call(carry):
         for a in rng.uniform(-1, 1, (steps, 3)):
             _, _, term, trunc, _ = env.step(a)
             if term or trunc:
-                episodes[0] += 1
+                row["episodes"] += 1
                 env.reset()
+        return carry
 
-    timing, _ = common.time_calls(run, None, warmup=1, repeats=repeats)
-    env.close()
-    return {"side": "pybullet", "mode": mode, "num_envs": 1, "steps_per_call": steps,
-            "ray_threads": threads, "env_steps_per_s": steps / timing.wall,
-            "scene_load_s": load_s, "episodes": episodes[0], "times": timing,
-            "load_1min": _load()}
+    call(None)  # warm-up
+    row.update(call=call, carry=None)
+    return row
+
+
+def time_contenders(contenders: list[Contender], repeats: int) -> list[dict[str, Any]]:
+    """Times all ``contenders`` in turns; returns their table rows."""
+    load0 = _load()
+    timings, _ = common.time_interleaved([c["call"] for c in contenders],
+                                         [c["carry"] for c in contenders], warmup=0,
+                                         repeats=repeats)
+    rows = []
+    for c, t in zip(contenders, timings, strict=True):
+        row = {k: v for k, v in c.items() if k not in ("call", "carry")}
+        row.update(env_steps_per_s=c["env_steps"] / t.wall,
+                   env_steps_per_s_best=c["env_steps"] / t.best, times=t,
+                   load_1min=[load0, _load()])
+        rows.append(row)
+    return rows
 
 
 # --------------------------------------------------------------------------- training
@@ -459,6 +481,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--peers-json", type=Path, default=None,
                    help="take PyBullet / SB3 numbers from this earlier JSON (e.g. the "
                    "CPU run's) for the ratios, when --only uavjax")
+    p.add_argument("--no-merge", action="store_true",
+                   help="do not keep the parts not run from an existing JSON")
     p.add_argument("--json", type=Path, default=None,
                    help="output (default benchmarks/results/peers_<device>.json)")
     args = p.parse_args(argv)
@@ -492,6 +516,12 @@ def main(argv=None) -> int:
     path = args.json or common.default_json_path("peers")
     rows: list[dict[str, Any]] = []
     train: dict[str, Any] = {}
+    if path.exists() and not args.no_merge:  # keep the parts not run this time
+        old = json.loads(path.read_text())
+        if "env" not in args.parts:
+            rows = old.get("env", [])
+        if "train" not in args.parts:
+            train = old.get("train", {})
     peers: dict[str, Any] = {}
     if args.peers_json:
         old = json.loads(args.peers_json.read_text())
@@ -512,36 +542,31 @@ def main(argv=None) -> int:
 
     if "env" in args.parts:
         print("# env steps/s: urban, point mass, random actions, auto-reset; median of "
-              f"{args.repeats} calls after warm-up")
+              f"{args.repeats} calls after warm-up, all contenders of a mode in turns")
         for mode in args.modes:
+            sensors = mode == "sensors"
+            per_call = 8192 if sensors else 1024
+            todo: list[Contender] = []
             if peers_ok:
-                steps = 40 if mode == "depth" else 1000
-                if args.quick:
-                    steps //= 4
-                r = time_pybullet(mode, steps, args.repeats, args.ray_threads)
-                rows.append(r)
-                log(f"  pybullet {mode:7} N={1:5d}  {r['env_steps_per_s']:10.1f} "
-                    f"steps/s  (load {r['load_1min']:.1f})")
-                save()
+                steps = 1000 if sensors else 40
+                todo.append(prepare_pybullet(mode, steps // (4 if args.quick else 1),
+                                             args.ray_threads))
             if ours_ok:
                 for n in args.envs:
-                    per_call = 2048 if mode == "sensors" else 512
-                    k = max(2, min(128, per_call // n))
-                    r = time_uavjax(mode, n, k, args.repeats, warmup_steps=32)
-                    rows.append(r)
-                    log(f"  uavjax   {mode:7} N={n:5d}  {r['env_steps_per_s']:10.1f} "
-                        f"steps/s  K={k}, compile {r['compile_s']:.0f} s (load "
-                        f"{r['load_1min']:.1f})")
-                    save()
+                    k = max(2, min(2048, per_call // n))
+                    todo.append(prepare_uavjax(mode, n, k, warmup_steps=32))
+                    log(f"  prepared uavjax {mode} N={n} (compile "
+                        f"{todo[-1]['compile_s']:.0f} s)")
             if peers_ok:  # the adapter needs gymnasium
                 for n in args.gym_envs:
-                    per_call = 512 if mode == "sensors" else 64
-                    steps = max(2, min(200, per_call // n))
-                    r = time_gym(mode, n, steps, args.repeats)
-                    rows.append(r)
-                    log(f"  gym      {mode:7} N={n:5d}  {r['env_steps_per_s']:10.1f} "
-                        f"steps/s  ({steps} steps a call, load {r['load_1min']:.1f})")
-                    save()
+                    todo.append(prepare_gym(mode, n, max(2, min(400, per_call // n))))
+            for r in time_contenders(todo, args.repeats):
+                rows.append(r)
+                log(f"  {r['side']:16} {mode:7} N={r['num_envs']:5d} "
+                    f"{r['env_steps_per_s']:10.1f} steps/s ({r['env_steps']} a call; "
+                    f"load {r['load_1min'][0]:.1f}-{r['load_1min'][1]:.1f})")
+            del todo
+            save()
     if "train" in args.parts:
         print(f"# training to SR >= {args.target_sr} on {args.eval_trials} trials, "
               f"evaluated every {args.eval_every} env steps, at most "
