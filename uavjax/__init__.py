@@ -3,7 +3,9 @@
 The public API: pure, jittable functions and pytrees (shapes in each docstring).
 
 * scenes: :class:`Scene`, :func:`make_scene`, :func:`make_scene_fn`, :func:`scene_config`,
-  :func:`sample_target`, :func:`point_clearance`, :func:`nearby`.
+  :func:`sample_target`, :func:`point_clearance`, the broad phase :func:`nearby` and
+  its grid for fixed scenes (:class:`SpatialGrid`, :func:`build_grid`,
+  :func:`nearby_in_grid`).
 * geometry: :func:`cast_rays`, :func:`swept_sphere`; sensors: :func:`range_readings`,
   :func:`depth_raster`, :func:`sensor_directions`, :func:`camera_directions`.
 * dynamics: :func:`make_dynamics`, :func:`command_update`.
@@ -27,9 +29,12 @@ from uavjax.scenes import (
     PRESETS,
     Scene,
     SceneConfig,
+    SpatialGrid,
+    build_grid,
     make_scene,
     make_scene_fn,
     nearby,
+    nearby_in_grid,
     point_clearance,
     sample_target,
     scene_config,
@@ -48,7 +53,8 @@ __version__ = "0.1.0"
 
 __all__ = [
     "PRESETS", "AgentConfig", "AgentState", "ConfigError", "DynamicsConfig", "EnvConfig",
-    "RewardConfig", "RunConfig", "Scene", "SceneConfig", "SensorConfig", "State",
+    "RewardConfig", "RunConfig", "Scene", "SceneConfig", "SensorConfig", "SpatialGrid",
+    "State", "build_grid", "nearby_in_grid",
     "Transition", "agent_config", "batch_env", "build_env", "camera_directions",
     "cast_rays", "cast_rays_with_overflow", "command_update", "depth_raster",
     "env_config", "evaluate_policy", "make_agent", "make_dynamics", "make_env",
