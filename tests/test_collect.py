@@ -168,7 +168,7 @@ def test_collect_then_expert_labels(tmp_path):
     assert np.all(d[bv] <= 80.0 + 1e-3) and bv.any()
 
     # Expert labels: the rule at the last step, with the true scene.
-    assert label.main([str(out), "--expert"]) == 0
+    assert label.main([str(out), "--expert", "--rule", "last"]) == 0
     log = label.read_labels(out / label.EXPERT_FILE, ds)
     assert len(log.labels) == 48
     scene, env_cfg = collect.dataset_scene(ds)

@@ -314,3 +314,31 @@ def test_expert_file_has_the_same_format(ds, tmp_path):
     w.undo()
     w.close()
     assert 11 not in label.read_labels(path, ds).labels
+
+
+def test_active_order_offers_the_least_sure_group_and_resumes_the_same(ds, tmp_path):
+    path = tmp_path / "l.jsonl"
+    w = label.LabelWriter(path, ds)
+    def order():
+        from uavjax.classifier import ClassifierConfig
+
+        return label.ActiveOrder(ds, retrain_every=1, min_per_class=2, background=False,
+                                 cfg=ClassifierConfig(hidden=(8,), steps=50))
+
+    session = label.LabelSession(ds, w, order())
+    assert session.next_group() == 0  # dataset order until both classes have labels
+    for g, lab in ((0, "avoidance"), (1, "normal"), (2, "avoidance"), (3, "normal")):
+        session.label(g, lab)
+    prio = session.active.priority
+    nxt = session.next_group()
+    rest = [g for g in range(12) if g not in w.labels]
+    assert nxt in rest and prio[nxt] == min(prio[g] for g in rest)
+    w.close()
+    # A restart retrains on the same labels and offers the same group (a fresh order,
+    # on the already compiled learner).
+    w2 = label.LabelWriter(path, ds)
+    fresh = session.active
+    fresh.priority, fresh.trained_at = None, -1
+    again = label.LabelSession(ds, w2, fresh)
+    assert again.next_group() == nxt and again.state()["order"] == "active"
+    w2.close()

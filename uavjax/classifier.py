@@ -14,7 +14,8 @@ and a Dense to one logit. Training: full-batch Adam on the class-weighted binary
 entropy (each class carries half the weight, so a rare avoidance class is not ignored)
 plus ``l2`` · Σ w² over the weights, ``steps`` steps in one jitted ``lax.scan``. (The L2
 term matters: on a synthetic separable set of 320 groups × 100 features, held-out F1 is
-0.98 with it and 0.80 without; AdamW's decoupled decay of the same size did nothing.) Rows are sample-weighted, so the shapes (and
+0.98 with it and 0.80 without, and AdamW's decoupled decay of the same size did nothing;
+on expert-labelled urban groups 1e-2 beat 1e-3 by 0.01–0.04 F1, see benchmarks/README.) Rows are sample-weighted, so the shapes (and
 the compiled program) stay the same however many groups are labelled — what active
 labelling, which retrains after every few labels, needs. Held-out groups are whole
 *episodes* (a ``holdout`` share, drawn by ``seed``): groups of one flight look alike, so a
@@ -59,7 +60,7 @@ class ClassifierConfig:
 
     hidden: tuple[int, ...] = bounded((128, 64), 1, doc="hidden layer widths")
     learning_rate: float = bounded(3e-3, 0.0, lo_open=True, doc="Adam step size")
-    l2: float = bounded(1e-3, 0.0, doc="L2 penalty on the weights, in the loss")
+    l2: float = bounded(1e-2, 0.0, doc="L2 penalty on the weights, in the loss")
     steps: int = bounded(1500, 1, doc="full-batch gradient steps")
     holdout: float = bounded(0.2, 0.0, 0.9, doc="share of episodes held out")
     threshold: float = bounded(0.5, 0.0, 1.0, doc="P(avoidance) threshold")
@@ -508,7 +509,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--seed", type=int, help="split and initialisation seed (0)")
     t.add_argument("--steps", type=int, help="full-batch gradient steps (1500)")
     t.add_argument("--learning-rate", type=float, dest="learning_rate")
-    t.add_argument("--l2", type=float, help="L2 penalty on the weights (1e-3)")
+    t.add_argument("--l2", type=float, help="L2 penalty on the weights (1e-2)")
     t.add_argument("--hidden", help="hidden widths, e.g. 128,64")
     e = sub.add_parser("eval", help="score a saved classifier on labelled groups")
     e.add_argument("classifier", type=Path, metavar="CLASSIFIER")

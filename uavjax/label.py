@@ -10,10 +10,13 @@ Two labellers write the same file (SPEC §9):
   page offers first the groups that a classifier trained on the labels so far is least
   sure of (retrained every ``--retrain-every`` labels), so fewer labels are needed;
 * **the expert rule** (``--expert``), with the true scene: a group is *avoidance* when
-  :func:`uavjax.avoidance.expert_says_avoid` holds at its last step (``--rule last``,
-  the step whose flag the classifier sets at run time) or at any of its steps
-  (``--rule any``), with the source run's ``expert_lookahead`` and ``expert_climb``
-  unless ``--lookahead`` / ``--climb`` say otherwise.
+  :func:`uavjax.avoidance.expert_says_avoid` holds at any of its steps (``--rule any``,
+  the default: the obstacle shows up somewhere in the stretch a person sees) or at its
+  last step only (``--rule last``, the step whose flag the classifier sets at run
+  time), with the source run's ``expert_lookahead`` and ``expert_climb`` unless
+  ``--lookahead`` / ``--climb`` say otherwise. ``any`` is the default because the
+  classifier learns it better from the same features (held-out F1 0.80 against 0.74
+  at the default 40 m look-ahead, 0.86 against 0.79 at 25 m; benchmarks/README).
 
 The label file (default ``DATASET/labels.jsonl``, ``DATASET/labels_expert.jsonl`` for the
 expert) is append-only JSON lines: a header naming the dataset's id, then one line per
@@ -297,7 +300,7 @@ def write_labels_file(path: str | Path, ds: Dataset, labels: Mapping[int, str],
 class ExpertRule:
     """The expert rule's settings (``None``: the source run's avoidance config)."""
 
-    rule: str = "last"
+    rule: str = "any"
     lookahead: float | None = None
     climb: float | None = None
 
@@ -385,13 +388,15 @@ class ActiveOrder:
     sure of (|p − 0.5| smallest) — uncertainty sampling; dataset order until both classes
     have ``min_per_class`` labels. Retrained in a background thread every
     ``retrain_every`` new labels (synchronously at start, so a restart resumes at a
-    position that depends on the labels only)."""
+    position that depends on the labels only; always synchronously with
+    ``background=False``). ``cfg``: the classifier config (default: 400 steps)."""
 
     def __init__(self, ds: Dataset, retrain_every: int = 10, min_per_class: int = 3,
-                 seed: int = 0):
+                 seed: int = 0, *, cfg: Any = None, background: bool = True):
         from uavjax.classifier import ActiveLearner
 
-        self.learner = ActiveLearner(ds.arrays["features"], seed=seed)
+        self.learner = ActiveLearner(ds.arrays["features"], cfg, seed=seed)
+        self.background = background
         self.retrain_every = retrain_every
         self.min_per_class = min_per_class
         self.priority: np.ndarray | None = None  # [G] lower = offered first
@@ -413,7 +418,7 @@ class ActiveOrder:
         if not enough or (self.trained_at >= 0 and n - self.trained_at
                           < self.retrain_every):
             return
-        if wait:
+        if wait or not self.background:
             self._fit(y, n)
             return
         with self._lock:
@@ -600,8 +605,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="--active: retrain after this many new labels (10)")
     p.add_argument("--expert", action="store_true",
                    help="label every group by the expert rule (no page)")
-    p.add_argument("--rule", default="last", choices=("last", "any"),
-                   help="--expert: the verdict at the last step, or at any step")
+    p.add_argument("--rule", default="any", choices=("any", "last"),
+                   help="--expert: avoidance if the rule holds at any step of the "
+                   "group (default), or at its last step")
     p.add_argument("--lookahead", type=float, help="--expert: look-ahead (m)")
     p.add_argument("--climb", type=float, help="--expert: a climb this small clears (m)")
     p.add_argument("--overwrite", action="store_true",
