@@ -99,6 +99,7 @@ def train_config(args, n: int, u: int, chunk_iters: int):
             "train.warmup_steps=0",
             f"train.buffer_capacity={capacity}",
             f"train.chunk_iters={chunk_iters}",
+            "train.devices=1",  # one device (bench_scale.py compares device counts)
         ],
     )
 
