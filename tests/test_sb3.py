@@ -11,6 +11,17 @@ import uavjax.gym as ugym  # noqa: E402
 pytestmark = pytest.mark.slow
 
 
+@pytest.fixture(autouse=True)
+def one_torch_thread():
+    """torch's default (a thread per core) spin-waits badly on a shared 2-core machine."""
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
 def _small_td3(env, **kw):
     return sb3.TD3("MlpPolicy", env, learning_starts=100, batch_size=64,
                    buffer_size=10_000, policy_kwargs={"net_arch": [32, 32]}, seed=0,
