@@ -12,9 +12,10 @@ defaults), in two orders:
 
 After each batch the classifier of ``uavjax.classifier`` (its defaults but ``--steps``
 400, as ``label --active`` retrains it) is retrained on the labels so far and scored on held-out episodes (20 %, never offered for labelling).
-For each order and ``--seeds`` split seeds it reports the held-out F1 against the number
-of labels, the labels needed to reach each ``--targets`` F1 and 98 % of the F1 with every
-pool group labelled. JSON to ``benchmarks/results/active_labels_<device>.json``.
+For each order it reports the held-out F1 against the number of labels (per split seed
+and the mean over ``--seeds`` splits) and, on the mean curve, the labels needed to reach
+each ``--targets`` F1 and 98 % of the F1 with every pool group labelled — first reached,
+and reached for good (it stays above to the end). JSON to ``benchmarks/results/active_labels_<device>.json``.
 """
 
 from __future__ import annotations
@@ -82,17 +83,18 @@ def main(argv: list[str] | None = None) -> int:
           f"{oracle.mean():.3f} (rule {args.rule}, look-ahead "
           f"{args.lookahead or 'run default'}, climb {args.climb or 'run default'})")
     results = []
-    for seed in range(args.seeds):
-        held = clf.heldout_episodes(ep, 0.2, seed)
+    helds = [clf.heldout_episodes(ep, 0.2, seed) for seed in range(args.seeds)]
+    pool_min = min(int((~h).sum()) for h in helds)
+    counts = schedule(args.start, args.batch, pool_min, args.max_labels)
+    f1_all = []
+    for seed, held in enumerate(helds):
         pool = np.flatnonzero(~held)
-        rng = np.random.default_rng(seed)
-        first = rng.permutation(pool)
-        counts = schedule(args.start, args.batch, len(pool), args.max_labels)
+        first = np.random.default_rng(seed).permutation(pool)
         # The reference: every pool group labelled.
         y_all = np.full(len(x), -1, np.int8)
         y_all[pool] = oracle[pool]
         p_all = learner.fit_predict(y_all)
-        f1_all = clf.scores(oracle[held], p_all[held])["f1"]
+        f1_all.append(clf.scores(oracle[held], p_all[held])["f1"])
         for order in ("random", "active"):
             t0 = time.perf_counter()
             labelled = np.zeros(len(x), bool)
@@ -105,38 +107,47 @@ def main(argv: list[str] | None = None) -> int:
                     if order == "random":
                         nxt = [g for g in first if not labelled[g]][:need]
                     else:
-                        cand = clf.uncertainty_order(prob, labelled | held)
-                        nxt = cand[:need]
+                        nxt = clf.uncertainty_order(prob, labelled | held)[:need]
                     labelled[nxt] = True
                 y = np.where(labelled, oracle, -1).astype(np.int8)
                 if min((y == 0).sum(), (y == 1).sum()) < 2:
-                    curve.append((n, 0.0))
+                    curve.append(0.0)
                     continue
                 prob = learner.fit_predict(y)
-                curve.append((n, clf.scores(oracle[held], prob[held])["f1"]))
-            reach = {f"{t:g}": first_reaching(curve, t) for t in targets}
-            reach["0.98_of_all"] = first_reaching(curve, 0.98 * f1_all)
-            res = {"seed": seed, "order": order, "pool": len(pool),
-                   "heldout": int(held.sum()), "f1_all_pool": f1_all, "curve": curve,
-                   "labels_to_reach": reach, "seconds": time.perf_counter() - t0}
-            results.append(res)
+                curve.append(clf.scores(oracle[held], prob[held])["f1"])
+            results.append({"seed": seed, "order": order, "pool": len(pool),
+                            "heldout": int(held.sum()), "f1_all_pool": f1_all[-1],
+                            "counts": counts, "f1": curve,
+                            "seconds": time.perf_counter() - t0})
             print(f"seed {seed} {order:6s}: F1 with all {len(pool)} pool labels "
-                  f"{f1_all:.3f}; labels to stay above " + ", ".join(
-                      f"{k}: {v}" for k, v in reach.items()) + "; curve " + " ".join(
-                      f"{n}:{f:.2f}" for n, f in curve[::3]), flush=True)
-    print("\n| order | seed | F1 (all pool labels) | " + " | ".join(
-        f"labels to F1 ≥ {t:g}" for t in targets) + " | labels to 98 % of all |")
-    print("|---|---:|---:|" + "---:|" * (len(targets) + 1))
-    for r in results:
-        cells = [r["labels_to_reach"][f"{t:g}"] for t in targets]
-        cells.append(r["labels_to_reach"]["0.98_of_all"])
-        print(f"| {r['order']} | {r['seed']} | {r['f1_all_pool']:.3f} | " + " | ".join(
-            "—" if c is None else str(c) for c in cells) + " |")
+                  f"{f1_all[-1]:.3f}; curve " + " ".join(
+                      f"{n}:{f:.2f}" for n, f in zip(counts, curve, strict=True)),
+                  flush=True)
+    ref = float(np.mean(f1_all))
+    goals = [*targets, 0.98 * ref]
+    names = [f"F1 ≥ {t:g}" for t in targets] + [f"F1 ≥ {0.98 * ref:.3f} (98 % of all)"]
+    summary = {}
+    print(f"\nMean over {args.seeds} splits; F1 with every pool group labelled: "
+          f"{ref:.3f}. Labels to reach (first / and stay to the end):\n")
+    print("| order | " + " | ".join(names) + " | mean F1 at " + ", ".join(
+        str(n) for n in counts[::4]) + " labels |")
+    print("|---|" + "---:|" * len(names) + "---|")
+    for order in ("random", "active"):
+        mean = np.mean([r["f1"] for r in results if r["order"] == order], axis=0)
+        curve = list(zip(counts, mean.tolist(), strict=True))
+        cells = [(next((n for n, f in curve if f >= g), None), first_reaching(curve, g))
+                 for g in goals]
+        summary[order] = {"mean_f1": mean.tolist(), "reach": dict(zip(
+            names, cells, strict=True))}
+        print(f"| {order} | " + " | ".join(
+            "—" if a is None else f"{a} / {b}" for a, b in cells) + " | " + ", ".join(
+            f"{f:.2f}" for f in mean[::4]) + " |")
     path = args.json or _common.default_json_path("active_labels")
     _common.write_json(path, {"environment": env, "dataset": str(ds.path),
                               "dataset_id": ds.id, "rule": vars(rule),
                               "start": args.start, "batch": args.batch,
-                              "results": results})
+                              "steps": args.steps, "f1_all_pool": f1_all,
+                              "summary": summary, "results": results})
     print(f"\nwrote {path}")
     return 0
 

@@ -10,9 +10,13 @@
 #   table: SR and weighted ASS (mean ± sd over seeds) and the classifiers' held-out scores
 #   all:   base, hitl, table (≈ 2 × one training run; more than one 10-minute call)
 # Runs live in runs/hitl (kept between calls on a warm machine); OUT_DIR gets hitl.tgz
-# (logs, eval.json, config.yaml, classifier records; no checkpoints) and table.md.
+# (logs, eval.json, config.yaml, the classifiers; no checkpoints, no groups) and
+# table.md. On a fresh machine, `hitl` needs only the classifiers: unpack hitl.tgz into
+# runs/hitl here and carry runs/hitl.
 # Settings (environment): CONFIG (configs/tuned.yaml; "" = the paper's defaults), OBS
-# (sensors), NGROUPS (2000), RULE (any), SEEDS ("0 1 2"), ALGOS ("td3 ddpg").
+# (sensors), NGROUPS (2000), RULE (any), SEEDS ("0 1 2"), ALGOS ("td3 ddpg"), EPISODES
+# (the config's: 1500), RUNS (runs/hitl), EXTRA (more train flags / overrides, e.g. for a
+# CPU smoke test: EXTRA="--num-envs 8 env.max_steps=60" EPISODES=8 SEEDS=0 NGROUPS=60).
 set -u
 mode=${1:?usage: hitl_suite.sh base|hitl|table|all OUT_DIR [SECONDS]}
 out=${2:?usage: hitl_suite.sh base|hitl|table|all OUT_DIR [SECONDS]}
@@ -23,7 +27,9 @@ groups=${NGROUPS:-2000}
 rule=${RULE:-any}
 seeds=${SEEDS:-0 1 2}
 algos=${ALGOS:-td3 ddpg}
-runs=runs/hitl
+runs=${RUNS:-runs/hitl}
+extra=(${EXTRA:-})
+if [ -n "${EPISODES:-}" ]; then extra+=(--total-episodes "$EPISODES"); fi
 mkdir -p "$out" "$runs"
 out_abs=$(cd "$out" && pwd)
 export PYTHONUNBUFFERED=1 XLA_PYTHON_CLIENT_PREALLOCATE=false
@@ -36,7 +42,7 @@ train() {  # name, then train flags; in the background, bounded by the time limi
   if [ -f "$runs/$name/eval.json" ]; then echo "$name: done before, kept"; return; fi
   rm -rf "${runs:?}/$name"
   timeout "$limit" python3 -m uavjax.train --no-progress --obs "$obs" "${cfg_flag[@]}" \
-    --run-dir "$runs/$name" "$@" > "$runs/$name.log" 2>&1 &
+    --run-dir "$runs/$name" "$@" "${extra[@]}" > "$runs/$name.log" 2>&1 &
 }
 
 if [ "$mode" = base ] || [ "$mode" = all ]; then
@@ -64,5 +70,5 @@ if [ "$mode" = hitl ] || [ "$mode" = all ]; then
 fi
 python3 benchmarks/hitl_table.py "$runs" | tee "$out/table.md"
 (cd "$runs" && tar czf "$out_abs/hitl.tgz" \
-  --exclude=checkpoints --exclude=groups.npz --exclude=params .)
+  --exclude=checkpoints --exclude=groups.npz .)
 for f in "$runs"/*.log; do echo "== $f"; tail -n 2 "$f"; done
