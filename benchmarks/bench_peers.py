@@ -516,12 +516,16 @@ def main(argv=None) -> int:
     path = args.json or common.default_json_path("peers")
     rows: list[dict[str, Any]] = []
     train: dict[str, Any] = {}
+    # The environment (device, versions, commit, load) each part was measured in.
+    measured_in = {part: info for part in args.parts}
     if path.exists() and not args.no_merge:  # keep the parts not run this time
         old = json.loads(path.read_text())
         if "env" not in args.parts:
             rows = old.get("env", [])
         if "train" not in args.parts:
             train = old.get("train", {})
+        for part, env in old.get("measured_in", {}).items():
+            measured_in.setdefault(part, env)
     peers: dict[str, Any] = {}
     if args.peers_json:
         old = json.loads(args.peers_json.read_text())
@@ -531,6 +535,7 @@ def main(argv=None) -> int:
 
     def save():
         common.write_json(path, {"benchmark": "peers", "environment": info,
+                                 "measured_in": measured_in,
                                  "peer_versions": versions,
                                  "args": {k: str(v) if isinstance(v, Path) else v
                                           for k, v in vars(args).items()},
