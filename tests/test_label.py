@@ -334,11 +334,8 @@ def test_active_order_offers_the_least_sure_group_and_resumes_the_same(ds, tmp_p
     rest = [g for g in range(12) if g not in w.labels]
     assert nxt in rest and prio[nxt] == min(prio[g] for g in rest)
     w.close()
-    # A restart retrains on the same labels and offers the same group (a fresh order,
-    # on the already compiled learner).
+    # A restart retrains on the same labels and offers the same group.
     w2 = label.LabelWriter(path, ds)
-    fresh = session.active
-    fresh.priority, fresh.trained_at = None, -1
-    again = label.LabelSession(ds, w2, fresh)
+    again = label.LabelSession(ds, w2, order())
     assert again.next_group() == nxt and again.state()["order"] == "active"
     w2.close()

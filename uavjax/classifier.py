@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import json
 import os
 import shutil
@@ -95,8 +96,10 @@ def make_predict(cfg: ClassifierConfig):
     return predict
 
 
+@functools.lru_cache(maxsize=16)
 def make_fit(cfg: ClassifierConfig, shape: tuple[int, int]):
-    """``fit(x [N, h, F], y [N], weight [N], key) -> params``, jitted.
+    """``fit(x [N, h, F], y [N], weight [N], key) -> (params, final loss)``, jitted (one
+    per config and shape, cached: a second fit of the same sizes does not recompile).
 
     ``y`` is 0/1 (any value where ``weight`` is 0); ``weight`` is the per-row weight
     (0 leaves the row out). The standardisation is over the rows with weight > 0.
@@ -213,7 +216,7 @@ def train_classifier(features: np.ndarray, y: np.ndarray, episode: np.ndarray,
         if int((y_train == c).sum()) < 2:
             raise ConfigError(f"labels: {int((y_train == c).sum())} {name} groups to "
                               "train on; need at least 2 of each class")
-    fit = make_fit(cfg, features.shape[1:])
+    fit = make_fit(cfg, tuple(features.shape[1:]))
     params, loss = fit(jnp.asarray(features), jnp.asarray(np.maximum(y_train, 0),
                                                           jnp.float32),
                        jnp.asarray(class_weights(y_train)), jax.random.key(cfg.seed))
