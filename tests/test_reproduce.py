@@ -314,5 +314,8 @@ def test_whole_study_tiny_then_rerun_skips(tmp_path, encoder16, capsys):
     d = tmp_path / "expert_label"
     d.mkdir()
     res = expert._do_label(expert.by_id["urban/s0/label"], d)
-    assert res["source"] == "expert:last" and res["avoidance"] + res["normal"] == 20
+    from uavjax.label import ExpertRule
+
+    assert res["source"] == f"expert:{ExpertRule().rule}"  # the library's default rule
+    assert res["avoidance"] + res["normal"] == 20
     shutil.rmtree(d)

@@ -365,6 +365,12 @@ class Study:
         self._plan()
         self.by_id = {st.id: st for st in self.stages}
         self._fp: dict[str, str | None] = {}
+        self._status: dict[str, tuple[str, str]] = {}
+
+    def forget(self) -> None:
+        """Drops the remembered fingerprints and states (after a stage ran)."""
+        self._fp.clear()
+        self._status.clear()
 
     # ----------------------------------------------------------------- paths
 
@@ -496,10 +502,16 @@ class Study:
     def status(self, st: Stage) -> tuple[str, str]:
         """``(state, why)``: ``done``, ``run`` (never run), ``resume`` (an interrupted
         training with the same settings), ``redo`` (done or begun with other settings or
-        inputs), or ``wait`` (a dependency is not done yet)."""
+        inputs), or ``wait`` (a dependency is to run or redo first)."""
+        if st.id not in self._status:
+            self._status[st.id] = self._status_of(st)
+        return self._status[st.id]
+
+    def _status_of(self, st: Stage) -> tuple[str, str]:
+        waiting = [d for d in st.deps if self.status(self.by_id[d])[0] != "done"]
+        if waiting:
+            return "wait", "after " + ", ".join(waiting)
         deps = {d: self.record(d) for d in st.deps}
-        if any(r is None for r in deps.values()):
-            return "wait", "after " + ", ".join(d for d, r in deps.items() if r is None)
         fp = self.fingerprint(st)
         inputs = {d: r["run_id"] for d, r in deps.items()}
         rec = self.record(st.id)
@@ -1384,7 +1396,7 @@ def run_stage(study: Study, st: Stage, state: str) -> dict[str, Any]:
         attempts[-1]["cpu_s"] = time.process_time() - c0
         _write_json(d / STAGE_FILE, {"fingerprint": fp, "inputs": inputs,
                                      "attempts": attempts, "params": st.params()})
-        study._fp.clear()  # a redone stage may change what later stages depend on
+        study.forget()  # a redone stage may change what later stages depend on
         gc.collect()
         jax.clear_caches()
     wall = sum(a["wall_s"] or 0.0 for a in attempts)
