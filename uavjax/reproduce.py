@@ -1030,15 +1030,16 @@ def table_markdown(scene: str, res: Mapping[str, Any], s: Settings) -> str:
             f"{_fmt(r['out_of_range_rate']['mean'], None, 2)} | "
             f"{_fmt(r['timeout_rate']['mean'], None, 2)} |")
     aims = res["aims"]
-    lines += [
-        "",
-        f"- DDPG-H (depth) beats DDPG (depth) in SR: "
-        f"{_yes(aims['ddpg_h_depth_beats_ddpg_depth'])}",
-        f"- TD3-H (depth) beats TD3 (depth) in SR: "
-        f"{_yes(aims['td3_h_depth_beats_td3_depth'])}",
-        f"- TD3-H (depth) beats the paper's best SR ({res['paper_best_sr']:.2f}): "
-        f"{_yes(aims['td3_h_beats_paper_best'])}",
-    ]
+
+    def sr(key):
+        return _fmt(models[key]["sr"]["mean"], None, 2)
+
+    lines += [""]
+    for h, plain in PLAIN_OF.items():
+        lines.append(f"- {models[h]['model']} beats {models[plain]['model']} in SR: "
+                     f"{_yes(aims[f'{h}_beats_{plain}'])} ({sr(h)} vs {sr(plain)})")
+    lines.append(f"- TD3-H (depth) beats the paper's best SR ({res['paper_best_sr']:.2f}):"
+                 f" {_yes(aims['td3_h_beats_paper_best'])} ({sr('td3_h_depth')})")
     for seed, entry in res["hitl"].items():
         bits = []
         if "collect" in entry:
