@@ -78,25 +78,19 @@ def save_policy(run_dir: str | Path, actor_params: Any, info: dict[str, Any]) ->
     Also writes ``best_policy.json`` (the same ``info``, for people; never read back).
     """
     import json
-    import os
 
     import numpy as np
     from flax import serialization
+
+    from uavjax.files import write_atomic
 
     run_dir = Path(run_dir)
     state = jax.tree.map(np.asarray, serialization.to_state_dict(jax.device_get(
         actor_params)))
     blob = serialization.msgpack_serialize({"params": state, "info": json.dumps(info)})
     path = run_dir / BEST_POLICY
-    for target, data in ((path, blob),
-                         (path.with_suffix(".json"), (json.dumps(info, indent=2) + "\n")
-                          .encode())):
-        tmp = target.with_name(f".{target.name}.tmp")
-        with open(tmp, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, target)
+    write_atomic(path, blob, fsync=True)
+    write_atomic(path.with_suffix(".json"), json.dumps(info, indent=2) + "\n", fsync=True)
     return path
 
 

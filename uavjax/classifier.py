@@ -32,10 +32,7 @@ import argparse
 import dataclasses
 import functools
 import json
-import os
-import shutil
 import sys
-import uuid
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -48,6 +45,7 @@ import optax
 
 from uavjax import config as config_lib
 from uavjax.config import ConfigError, bounded
+from uavjax.files import replacing_dir
 
 FORMAT = "uavjax-classifier/1"
 META_FILE = "classifier.json"
@@ -276,25 +274,13 @@ def save_classifier(path: str | Path, params: Any, cfg: ClassifierConfig,
     path = Path(path).expanduser().resolve()
     if path.exists() and not overwrite:
         raise ConfigError(f"--out: {path} already exists (pass --overwrite to replace it)")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{uuid.uuid4().hex[:8]}")
-    try:
+    with replacing_dir(path) as tmp:
         ckptr = ocp.Checkpointer(ocp.StandardCheckpointHandler())
         ckptr.save(tmp / PARAMS_DIR, args=ocp.args.StandardSave(
             jax.tree.map(jnp.asarray, params)))
         ckptr.close()
         full = {"format": FORMAT, "config": config_lib.to_dict(cfg), **meta}
         (tmp / META_FILE).write_text(json.dumps(full, indent=2, sort_keys=True) + "\n")
-        if path.exists():
-            old = path.with_name(f".{path.name}.old-{uuid.uuid4().hex[:8]}")
-            os.replace(path, old)
-            os.replace(tmp, path)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
     return path
 
 

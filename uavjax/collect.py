@@ -46,11 +46,8 @@ import dataclasses
 import hashlib
 import json
 import logging
-import os
-import shutil
 import sys
 import time
-import uuid
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -59,6 +56,7 @@ import numpy as np
 
 from uavjax import config as config_lib
 from uavjax.config import ConfigError, bounded
+from uavjax.files import replacing_dir
 
 FORMAT = "uavjax-hitl-dataset/1"
 GROUPS_FILE = "groups.npz"
@@ -421,24 +419,11 @@ def write_dataset(out: str | Path, arrays: Mapping[str, np.ndarray],
     out = Path(out).expanduser().resolve()
     if out.exists() and not overwrite:
         raise ConfigError(f"--out: {out} already exists (pass --overwrite to replace it)")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.tmp-{uuid.uuid4().hex[:8]}")
-    tmp.mkdir()
-    try:
+    with replacing_dir(out) as tmp:
         np.savez_compressed(tmp / GROUPS_FILE, **arrays)
         sha = _file_sha(tmp / GROUPS_FILE)
         full = {"format": FORMAT, "id": sha[:16], "groups_sha256": sha, **meta}
         (tmp / META_FILE).write_text(json.dumps(full, indent=2, sort_keys=True) + "\n")
-        if out.exists():
-            old = out.with_name(f".{out.name}.old-{uuid.uuid4().hex[:8]}")
-            os.replace(out, old)
-            os.replace(tmp, out)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, out)
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
     return out
 
 

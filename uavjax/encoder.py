@@ -31,10 +31,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import os
-import shutil
 import sys
-import uuid
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -45,6 +42,7 @@ import jax.numpy as jnp
 
 from uavjax import config as config_lib
 from uavjax.config import ConfigError, bounded
+from uavjax.files import replacing_dir
 
 #: ``encoder.json`` format tag; a mismatch is a clear error, never a bad restore. It is
 #: part of the cache hash, so bumping it retires every cached encoder.
@@ -501,9 +499,7 @@ def save_encoder(
     import orbax.checkpoint as ocp  # noqa: PLC0415 (heavy; only when saving)
 
     path = Path(path).expanduser().resolve()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{uuid.uuid4().hex[:8]}")
-    try:
+    with replacing_dir(path, replace=replace) as tmp:
         tree = {"encoder": params, "scale": jnp.asarray(scale, jnp.float32)}
         ckptr = ocp.Checkpointer(ocp.StandardCheckpointHandler())
         ckptr.save(tmp / PARAMS_DIR, args=ocp.args.StandardSave(tree))
@@ -512,22 +508,6 @@ def save_encoder(
         _write_meta(tmp, full)
         for name, data in (extra_files or {}).items():
             (tmp / name).write_bytes(data)
-        if path.exists():
-            if not replace:
-                shutil.rmtree(tmp)
-                return path
-            old = path.with_name(f".{path.name}.old-{uuid.uuid4().hex[:8]}")
-            os.replace(path, old)
-            os.replace(tmp, path)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            try:
-                os.replace(tmp, path)
-            except OSError:  # another process won the race: keep its encoder
-                shutil.rmtree(tmp, ignore_errors=True)
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
     return path
 
 

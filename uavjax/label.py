@@ -41,7 +41,6 @@ import os
 import sys
 import threading
 import time
-import uuid
 from collections.abc import Callable, Mapping
 from http import HTTPStatus
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
@@ -52,6 +51,7 @@ import numpy as np
 
 from uavjax.collect import Dataset, dataset_scene, load_dataset
 from uavjax.config import ConfigError
+from uavjax.files import write_atomic
 
 FORMAT = "uavjax-hitl-labels/1"
 #: Label values; the classifier learns avoidance = 1, normal = 0 and ignores skip.
@@ -284,13 +284,7 @@ def write_labels_file(path: str | Path, ds: Dataset, labels: Mapping[int, str],
         lines.append(json.dumps({"seq": seq, "action": "label", "group": int(g),
                                  "label": labels[g], "time": now},
                                 separators=(",", ":")))
-    tmp = path.with_name(f".{path.name}.tmp-{uuid.uuid4().hex[:8]}")
-    with open(tmp, "w") as f:
-        f.write("\n".join(lines) + "\n")
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-    return path
+    return write_atomic(path, "\n".join(lines) + "\n", fsync=True)
 
 
 # --------------------------------------------------------------------------- the expert

@@ -75,6 +75,7 @@ import yaml
 
 from uavjax import config as config_lib
 from uavjax.config import ConfigError
+from uavjax.files import write_atomic
 
 EXIT_FAILED = 1
 EXIT_BAD_INPUT = 2
@@ -359,15 +360,7 @@ def _read_json(path: Path) -> Any:
 
 
 def _write_json(path: Path, data: Any) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{uuid.uuid4().hex[:8]}")
-    tmp.write_text(json.dumps(data, indent=2, default=str) + "\n")
-    os.replace(tmp, path)
-
-
-def _write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{uuid.uuid4().hex[:8]}")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+    write_atomic(path, json.dumps(data, indent=2, default=str) + "\n")
 
 
 class Study:
@@ -1178,7 +1171,7 @@ def write_report(study: Study, wall_this_run: float,
         md_all.append(md)
         for name, text in ((f"table_{scene}.md", md),
                            (f"table_{scene}.csv", table_csv(scene, res))):
-            _write_text(out / name, text)
+            write_atomic(out / name, text)
             written.append(out / name)
         curves = {m.label: [read_reward_curve(study.run_dir(scene, seed, m.key)
                                               / "episodes.csv")
@@ -1193,7 +1186,7 @@ def write_report(study: Study, wall_this_run: float,
         if pic.is_file():
             shutil.copyfile(pic, out / f"scene_{scene}.png")
             written.append(out / f"scene_{scene}.png")
-    _write_text(out / "tables.md", "\n".join(md_all))
+    write_atomic(out / "tables.md", "\n".join(md_all))
     written.append(out / "tables.md")
 
     stages = {}
@@ -1228,7 +1221,7 @@ def write_report(study: Study, wall_this_run: float,
         study_argv(s)), "study": s.as_dict(),
         "config_file": None if s.config is None else yaml.safe_load(
             s.config.read_text()), "runs": runs}
-    _write_text(out / "config.yaml", yaml.safe_dump(config_doc, sort_keys=False))
+    write_atomic(out / "config.yaml", yaml.safe_dump(config_doc, sort_keys=False))
     written += [out / "study.json", out / "versions.json", out / "config.yaml"]
     return written
 

@@ -1,0 +1,69 @@
+"""Atomic writes: a file or folder appears whole, or not at all.
+
+Every writer in uavjax that must not leave half a result behind (classifier, dataset,
+encoder, reports, labels) writes into a temporary sibling first and renames it into
+place; a crash leaves the old version or the new one.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+import uuid
+from collections.abc import Iterator
+from pathlib import Path
+
+
+def _sibling(path: Path, what: str) -> Path:
+    return path.with_name(f".{path.name}.{what}-{uuid.uuid4().hex[:8]}")
+
+
+def write_atomic(path: str | Path, data: bytes | str, *, fsync: bool = False) -> Path:
+    """Writes ``data`` to ``path`` through a temporary sibling and a rename.
+
+    ``fsync``: flush the bytes to the disk before the rename (for files whose loss
+    would lose a person's work, such as labels).
+    """
+    path = Path(path)
+    tmp = _sibling(path, "tmp")
+    try:
+        with open(tmp, "wb") as f:
+            f.write(data.encode() if isinstance(data, str) else data)
+            if fsync:
+                f.flush()
+                os.fsync(f.fileno())
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
+
+
+@contextlib.contextmanager
+def replacing_dir(path: str | Path, *, replace: bool = True) -> Iterator[Path]:
+    """Yields an empty temporary folder beside ``path``; on success it becomes ``path``.
+
+    An existing ``path`` is replaced (renamed aside, the new one renamed in, the old
+    one removed: a crash between the two renames leaves neither, never half of one),
+    or kept if ``replace`` is False, and then also when another process created it
+    meanwhile. On an exception the temporary folder is removed and ``path`` untouched.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = _sibling(path, "tmp")
+    tmp.mkdir()
+    try:
+        yield tmp
+        if not path.exists():
+            try:
+                os.replace(tmp, path)
+            except OSError:  # another process won the race
+                if replace or not path.exists():
+                    raise
+        elif replace:
+            old = _sibling(path, "old")
+            os.replace(path, old)
+            os.replace(tmp, path)
+            shutil.rmtree(old, ignore_errors=True)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
