@@ -296,6 +296,31 @@ def test_episode_lengths_from_frozen_positions():
     np.testing.assert_array_equal(episode_lengths(pos), [3, 5, 0])
 
 
+def test_reward_curves_over_seeds_draw_the_mean_and_the_range(tmp_path, monkeypatch):
+    from uavjax import plots
+
+    figs = []
+    real_save = plots._save_atomic
+    monkeypatch.setattr(plots, "_save_atomic",
+                        lambda fig, out, dpi: (figs.append(fig), real_save(fig, out, dpi))[1])
+    a = (np.arange(6.0), np.array([0.0, 1, 2, 3, 4, 5]))
+    b = (np.arange(4.0), np.array([2.0, 3, 4, 1]))  # shorter: the mean stops at 4
+    out = plots.plot_reward_curves({"TD3": [a, b], "DDPG": (np.arange(3.0), np.ones(3)),
+                                    "empty": [(np.zeros(0), np.zeros(0))]},
+                                   tmp_path / "m.png")
+    assert out.is_file()
+    ax = figs[0].axes[0]
+    lines = {ln.get_label(): ln for ln in ax.get_lines()}
+    assert sorted(lines) == ["DDPG", "TD3 (mean of 2 seeds)"]
+    np.testing.assert_allclose(lines["TD3 (mean of 2 seeds)"].get_ydata(), [1, 2, 3, 2])
+    band = ax.collections[0].get_paths()[0].vertices[:, 1]
+    assert band.min() == 0.0 and band.max() == 4.0  # min of seed a, max of seed b
+    with pytest.raises(ValueError, match="'TD3'.*differ in shape"):
+        plots.plot_reward_curves({"TD3": [a, (np.arange(2.0), np.ones(3))]},
+                                 tmp_path / "bad.png")
+    assert not (tmp_path / "bad.png").exists()
+
+
 def test_plot_trajectories_mixed_outcomes(tmp_path):
     from uavjax.plots import plot_reward_curves, plot_trajectories
     from uavjax.scenes import make_scene

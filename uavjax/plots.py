@@ -49,7 +49,7 @@ def _save_atomic(fig, out_png: str | Path, dpi: int) -> Path:
 
 
 def plot_reward_curves(
-    curves: Mapping[str, tuple[np.ndarray, np.ndarray]],
+    curves: Mapping[str, tuple[np.ndarray, np.ndarray] | list[tuple[np.ndarray, np.ndarray]]],
     out_png: str | Path,
     title: str = "ma-reward",
     *,
@@ -58,38 +58,47 @@ def plot_reward_curves(
     """Plots ma-reward against episodes for several models on one axis (paper fig. 7).
 
     Args:
-      curves: ``{label: (episodes [E], ma_reward [E])}``; an empty curve is skipped.
+      curves: ``{label: (episodes [E], ma_reward [E])}``, or ``{label: [(episodes,
+        ma_reward), …]}`` with one curve per seed: their mean up to the shortest run is
+        drawn, with the seeds' range shaded. An empty curve is skipped.
       out_png: the PNG path (its directory is created).
       title: the figure title.
       dpi: resolution.
 
     Returns:
       The path written.
+
+    Raises:
+      ValueError: a curve's episodes and ma_reward differ in shape.
     """
     fig, ax = plt.subplots(figsize=(8, 5))
     drawn = 0
-    for label, (episodes, ma) in curves.items():
-        episodes, ma = np.asarray(episodes, float), np.asarray(ma, float)
-        if episodes.shape != ma.shape:
-            plt.close(fig)
-            raise ValueError(
-                f"curve {label!r}: episodes {episodes.shape} and ma_reward "
-                f"{ma.shape} differ in shape"
-            )
-        if episodes.size == 0:
+    for label, runs in curves.items():
+        seeds = []
+        for episodes, ma in (runs if isinstance(runs, list) else [runs]):
+            episodes, ma = np.asarray(episodes, float), np.asarray(ma, float)
+            if episodes.shape != ma.shape:
+                plt.close(fig)
+                raise ValueError(
+                    f"curve {label!r}: episodes {episodes.shape} and ma_reward "
+                    f"{ma.shape} differ in shape"
+                )
+            if episodes.size:
+                seeds.append((episodes, ma))
+        if not seeds:
             continue
-        ax.plot(episodes, ma, lw=1.5, label=label)
+        n = min(len(ma) for _, ma in seeds)
+        ys = np.stack([ma[:n] for _, ma in seeds])
+        x = seeds[0][0][:n]
+        name = label if len(seeds) == 1 else f"{label} (mean of {len(seeds)} seeds)"
+        (line,) = ax.plot(x, ys.mean(axis=0), lw=1.5, label=name)
+        if len(seeds) > 1:
+            ax.fill_between(x, ys.min(axis=0), ys.max(axis=0), color=line.get_color(),
+                            alpha=0.2, lw=0)
         drawn += 1
     if drawn == 0:
-        ax.text(
-            0.5,
-            0.5,
-            "no finished episodes",
-            ha="center",
-            va="center",
-            transform=ax.transAxes,
-            color="grey",
-        )
+        ax.text(0.5, 0.5, "no finished episodes", ha="center", va="center",
+                transform=ax.transAxes, color="grey")
     ax.set_xlabel("episodes")
     ax.set_ylabel("ma-reward")
     ax.set_title(title)

@@ -858,44 +858,6 @@ def plot_scene_picture(scene_cfg: Any, out: Path, *, num_targets: int = 40,
     return _save_fig(fig, out)
 
 
-def plot_ma_reward(curves: Mapping[str, Sequence[tuple[np.ndarray, np.ndarray]]],
-                   out: Path, title: str) -> Path:
-    """Fig. 7: ma-reward against episodes, one curve per model (the mean over seeds,
-    up to the shortest run, with the seeds' range shaded)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(8, 5))
-    drawn = 0
-    for label, runs in curves.items():
-        runs = [(np.asarray(e, float), np.asarray(m, float)) for e, m in runs
-                if len(e)]
-        if not runs:
-            continue
-        n = min(len(m) for _, m in runs)
-        ys = np.stack([m[:n] for _, m in runs])
-        x = runs[0][0][:n]
-        name = label if len(runs) == 1 else f"{label} (mean of {len(runs)} seeds)"
-        (line,) = ax.plot(x, ys.mean(axis=0), lw=1.5, label=name)
-        if len(runs) > 1:
-            ax.fill_between(x, ys.min(axis=0), ys.max(axis=0), color=line.get_color(),
-                            alpha=0.2, lw=0)
-        drawn += 1
-    if not drawn:
-        ax.text(0.5, 0.5, "no finished episodes yet", ha="center", va="center",
-                transform=ax.transAxes, color="grey")
-    ax.set_xlabel("episodes")
-    ax.set_ylabel("ma-reward")
-    ax.set_title(title)
-    ax.grid(alpha=0.3)
-    if drawn:
-        ax.legend(loc="best", fontsize=9)
-    fig.tight_layout()
-    return _save_fig(fig, out)
-
-
 def stack_pngs(paths: Sequence[Path], out: Path, title: str) -> Path:
     """Fig. 8: the models' trajectory pictures one above the other, in one PNG."""
     import matplotlib
@@ -1158,6 +1120,7 @@ def write_report(study: Study, wall_this_run: float,
     ``ver``: :func:`versions` as at the start of the run (the commit the stages ran).
     """
     from uavjax.evaluate import read_reward_curve
+    from uavjax.plots import plot_reward_curves
 
     s, out = study.s, study.out
     out.mkdir(parents=True, exist_ok=True)
@@ -1176,8 +1139,8 @@ def write_report(study: Study, wall_this_run: float,
         curves = {m.label: [read_reward_curve(study.run_dir(scene, seed, m.key)
                                               / "episodes.csv")
                             for seed in range(s.seeds)] for m in MODELS}
-        written.append(plot_ma_reward(curves, out / f"ma_reward_{scene}.png",
-                                      f"{scene}: ma-reward (paper fig. 7)"))
+        written.append(plot_reward_curves(curves, out / f"ma_reward_{scene}.png",
+                                          f"{scene}: ma-reward (paper fig. 7)"))
         written.append(stack_pngs(
             [study.eval_dir(scene, 0, m.key) / "trajectories.png" for m in MODELS],
             out / f"trajectories_{scene}.png",
