@@ -3,7 +3,8 @@
 num_envs: 64              # envs stepped together (--num-envs)
 total_episodes: 1500      # finished episodes across all envs (the paper's budget)
 seed: 0
-updates_per_iter: 8       # gradient updates per iteration of N env steps (U)
+updates_per_iter: 16      # gradient updates per iteration of N env steps (U); 16 at 64 envs
+                          # is one update per 4 env steps (benchmarks/README.md, "Learning")
 warmup_steps: 5000        # transitions of uniform random actions before learning
 buffer_capacity: 200000   # replay buffer rows (kept on the device, checkpointed)
 chunk_iters: 50           # iterations per jitted chunk (one log line per chunk)

@@ -44,7 +44,7 @@ class TrainConfig:
     num_envs: int = bounded(64, 1, doc="envs stepped together")
     total_episodes: int = bounded(1500, 1, doc="stop after this many finished episodes")
     seed: int = bounded(0, 0)
-    updates_per_iter: int = bounded(8, 0, doc="gradient updates per iteration (U)")
+    updates_per_iter: int = bounded(16, 0, doc="gradient updates per iteration (U)")
     warmup_steps: int = bounded(5000, 0, doc="random-action transitions before updates")
     buffer_capacity: int = bounded(200_000, 1, doc="replay buffer rows")
     chunk_iters: int = bounded(50, 1, doc="iterations per jitted chunk")
