@@ -31,6 +31,26 @@ def _data_to_keys(tree: Any, like: Any) -> Any:
                         else x, tree, like)
 
 
+def restore_target(tree: Any) -> Any:
+    """``tree``'s arrays as ``jax.ShapeDtypeStruct`` targets for an orbax restore.
+
+    Each target carries a sharding of this process — the leaf's own if it is a
+    ``jax.Array``, else the first local device — because orbax otherwise falls back to
+    the sharding recorded at save time, which names devices of the machine that wrote
+    it: an encoder, classifier or run saved on a CPU would not restore on a GPU
+    ("Topology mismatch detected").
+    """
+    default = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
+
+    def target(x: Any) -> jax.ShapeDtypeStruct:
+        sharding = getattr(x, "sharding", None)
+        if not isinstance(sharding, jax.sharding.Sharding):
+            sharding = default
+        return jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=sharding)
+
+    return jax.tree.map(target, tree)
+
+
 class Checkpointer:
     """Saves and restores ``(state, meta)`` pairs under ``directory`` (keeps the last 2)."""
 
@@ -57,8 +77,7 @@ class Checkpointer:
         step = self.latest_step() if step is None else step
         if step is None:
             raise FileNotFoundError(f"no checkpoint in {self.directory}")
-        abstract = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype),
-                                _keys_to_data(like))
+        abstract = restore_target(_keys_to_data(like))
         restored = self.manager.restore(step, args=ocp.args.Composite(
             state=ocp.args.StandardRestore(abstract), meta=ocp.args.JsonRestore()))
         return _data_to_keys(restored["state"], like), dict(restored["meta"])

@@ -347,6 +347,8 @@ def load_classifier(path: str | Path) -> LoadedClassifier:
     """
     import orbax.checkpoint as ocp  # noqa: PLC0415
 
+    from uavjax.checkpoint import restore_target  # noqa: PLC0415
+
     path = Path(path).expanduser().resolve()
     info = classifier_info(path)
     try:
@@ -368,7 +370,8 @@ def load_classifier(path: str | Path) -> LoadedClassifier:
         if shapes != wanted:
             raise ConfigError(f"classifier: {path / PARAMS_DIR} does not match its "
                               f"record ({META_FILE})")
-        tree = ckptr.restore(path / PARAMS_DIR, args=ocp.args.StandardRestore(like))
+        tree = ckptr.restore(path / PARAMS_DIR,
+                             args=ocp.args.StandardRestore(restore_target(like)))
     except ConfigError:
         raise
     except Exception as e:  # orbax raises many kinds; the user needs one line

@@ -133,6 +133,7 @@ def load_run(run_dir: str | Path):
     import jax
     import orbax.checkpoint as ocp
 
+    from uavjax.checkpoint import restore_target
     from uavjax.training import make_trainer, run_config_from_dict
 
     run_dir = Path(run_dir)
@@ -156,8 +157,13 @@ def load_run(run_dir: str | Path):
         if step is None:
             raise ConfigError(f"no complete checkpoint in {ckpt_dir}")
         try:
+            # The saved tree as its own target, on this process's device: a run
+            # trained on a CPU is collected on a GPU (checkpoint.restore_target).
+            saved = ocp.Checkpointer(ocp.StandardCheckpointHandler()).metadata(
+                ckpt_dir / str(step) / "state").item_metadata.tree
             restored = manager.restore(step, args=ocp.args.Composite(
-                state=ocp.args.StandardRestore(), meta=ocp.args.JsonRestore()))
+                state=ocp.args.StandardRestore(restore_target(saved)),
+                meta=ocp.args.JsonRestore()))
             params = restored["state"]["agent"]["actor_params"]
         except Exception as e:  # orbax raises many kinds for a damaged checkpoint
             first = (str(e).strip().splitlines() or [type(e).__name__])[0]

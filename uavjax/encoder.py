@@ -553,6 +553,8 @@ def load_encoder_params(
     """
     import orbax.checkpoint as ocp  # noqa: PLC0415
 
+    from uavjax.checkpoint import restore_target  # noqa: PLC0415
+
     path = Path(path).expanduser().resolve()
     meta = encoder_info(path)
     cfg = config_lib.from_dict(EncoderConfig, meta["config"], prefix="encoder.")
@@ -581,7 +583,8 @@ def load_encoder_params(
                 f"{saved.get(name)}, its record ({META_FILE}) implies "
                 f"{wanted.get(name)}"
             )
-        tree = ckptr.restore(path / PARAMS_DIR, args=ocp.args.StandardRestore(like))
+        tree = ckptr.restore(path / PARAMS_DIR,
+                             args=ocp.args.StandardRestore(restore_target(like)))
     except ConfigError:
         raise
     except Exception as e:  # orbax raises many kinds; the user needs one line
