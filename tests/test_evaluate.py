@@ -300,8 +300,8 @@ def test_reward_curves_over_seeds_draw_the_mean_and_the_range(tmp_path, monkeypa
     from uavjax import plots
 
     figs = []
-    real_save = plots._save_atomic
-    monkeypatch.setattr(plots, "_save_atomic",
+    real_save = plots.save_figure
+    monkeypatch.setattr(plots, "save_figure",
                         lambda fig, out, dpi: (figs.append(fig), real_save(fig, out, dpi))[1])
     a = (np.arange(6.0), np.array([0.0, 1, 2, 3, 4, 5]))
     b = (np.arange(4.0), np.array([2.0, 3, 4, 1]))  # shorter: the mean stops at 4

@@ -11,6 +11,7 @@ reader never sees a half-written picture.
 
 from __future__ import annotations
 
+import uuid
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -34,11 +35,11 @@ OUTCOME_STYLE = {
 }
 
 
-def _save_atomic(fig, out_png: str | Path, dpi: int) -> Path:
+def save_figure(fig, out_png: str | Path, dpi: int = 120) -> Path:
     """Saves ``fig`` to ``out_png`` through a temporary file and a rename; closes it."""
     out = Path(out_png)
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.stem}.tmp.png")
+    tmp = out.with_name(f".{out.stem}.tmp-{uuid.uuid4().hex[:8]}.png")
     try:
         fig.savefig(tmp, dpi=dpi)
         tmp.replace(out)
@@ -106,7 +107,7 @@ def plot_reward_curves(
     if drawn:
         ax.legend(loc="best", fontsize=9)
     fig.tight_layout()
-    return _save_atomic(fig, out_png, dpi)
+    return save_figure(fig, out_png, dpi)
 
 
 def episode_lengths(positions: np.ndarray) -> np.ndarray:
@@ -291,4 +292,4 @@ def plot_trajectories(
     ax_3d.set_title("3-D view")
     fig.suptitle(title)
     fig.tight_layout(rect=(0, 0.05, 1, 1))
-    return _save_atomic(fig, out_png, dpi)
+    return save_figure(fig, out_png, dpi)

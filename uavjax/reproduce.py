@@ -806,20 +806,6 @@ def merge_datasets(parts: Sequence[Any], out: Path, *, seed: int,
 # --------------------------------------------------------------------------- figures
 
 
-def _save_fig(fig, out: Path, dpi: int = 120) -> Path:
-    import matplotlib.pyplot as plt
-
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.stem}.tmp-{uuid.uuid4().hex[:8]}.png")
-    try:
-        fig.savefig(tmp, dpi=dpi)
-        os.replace(tmp, out)
-    finally:
-        plt.close(fig)
-        tmp.unlink(missing_ok=True)
-    return out
-
-
 def plot_scene_picture(scene_cfg: Any, out: Path, *, num_targets: int = 40,
                        seed: int = 0) -> Path:
     """Fig. 6: the top-down map and a 3-D view of the scene *as the env builds it*
@@ -831,6 +817,7 @@ def plot_scene_picture(scene_cfg: Any, out: Path, *, num_targets: int = 40,
     import matplotlib.pyplot as plt
 
     from uavjax.plot_scene import draw_3d, draw_top
+    from uavjax.plots import save_figure
     from uavjax.scenes import make_scene_fn, sample_target
 
     scene = jax.jit(make_scene_fn(scene_cfg))(jax.random.key(0))
@@ -855,7 +842,7 @@ def plot_scene_picture(scene_cfg: Any, out: Path, *, num_targets: int = 40,
     ax_3d.view_init(elev=35, azim=-60)
     ax_3d.set_title(f"{scene_cfg.name}: 3-D view")
     fig.tight_layout()
-    return _save_fig(fig, out)
+    return save_figure(fig, out)
 
 
 def stack_pngs(paths: Sequence[Path], out: Path, title: str) -> Path:
@@ -865,13 +852,15 @@ def stack_pngs(paths: Sequence[Path], out: Path, title: str) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from uavjax.plots import save_figure
+
     imgs = [plt.imread(p) for p in paths if Path(p).is_file()]
     if not imgs:
         fig, ax = plt.subplots(figsize=(8, 2))
         ax.text(0.5, 0.5, "no evaluation yet", ha="center", va="center", color="grey")
         ax.set_axis_off()
         ax.set_title(title)
-        return _save_fig(fig, out, dpi=100)
+        return save_figure(fig, out, dpi=100)
     width = max(im.shape[1] for im in imgs)
     head = 60
     total = sum(im.shape[0] for im in imgs) + head
@@ -885,7 +874,7 @@ def stack_pngs(paths: Sequence[Path], out: Path, title: str) -> Path:
         ax.imshow(im, interpolation="none")
         ax.set_axis_off()
         top -= h
-    return _save_fig(fig, out, dpi=dpi)
+    return save_figure(fig, out, dpi=dpi)
 
 
 # --------------------------------------------------------------------------- report
