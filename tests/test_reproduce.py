@@ -3,6 +3,7 @@ stage records, what a rerun redoes; end to end (slow): the whole study at a tiny
 on the urban scene, with a person's label file, then a rerun that skips every stage."""
 
 import csv
+import datetime
 import json
 import shutil
 
@@ -30,6 +31,7 @@ def run_main(argv, capsys):
     (["--seeds", "0"], "--seeds: must be >= 1"),
     (["--trials", "0"], "--trials: must be >= 1"),
     (["--num-envs", "0"], "--num-envs: must be >= 1"),
+    (["--jobs", "0"], "--jobs: must be >= 1"),
     (["--collect-from", "ppo"], "argument --collect-from: invalid choice"),
     (["--labels", "/no/such/file"], "--labels: no such file"),
     (["--config", "/no/such.yaml"], "--config: no such file"),
@@ -241,13 +243,25 @@ def test_whole_study_tiny_then_rerun_skips(tmp_path, encoder16, capsys):
     out = tmp_path / "results"
     args = [*TINY, "--out", str(out), f"encoder.path={encoder16}"]
 
-    # 1. Up to the collection, so a person could label the groups.
-    code, text, err = run_main([*args, "--stop-after", "collect"], capsys)
+    # 1. Up to the collection, so a person could label the groups; 3 stages at once,
+    # each in a process of its own.
+    code, text, err = run_main([*args, "--stop-after", "collect", "--jobs", "3"], capsys)
     assert code == 0, err
-    assert "0 of 9 stages already done; 9 to run" in text
+    assert "0 of 9 stages already done; 9 to run" in text and "up to 3 at once" in text
     assert "stage 9/15: collect 20 groups urban s0: done" in text
     done = _done_ids(out)
     assert len(done) == 9 and "urban/s0/label" not in done
+    # The three trainings (no input but the encoder) overlapped in time.
+    spans = []
+    for key in ("ddpg_sensors", "ddpg_depth", "td3_depth"):
+        rec = json.loads((out / f"stages/urban/s0/train_{key}" / reproduce.STAGE_FILE
+                          ).read_text())["attempts"][-1]
+        start = datetime.datetime.strptime(rec["started"], "%Y-%m-%dT%H:%M:%S%z")
+        spans.append((start.timestamp(), start.timestamp() + rec["wall_s"]))
+    assert max(a for a, _ in spans) < min(b for _, b in spans), spans
+    assert json.loads((out / "study.json").read_text())["jobs_this_invocation"] == 3
+    log = (out / "stages/urban/s0/train_td3_depth" / reproduce.LOG_FILE).read_text()
+    assert "python -m uavjax.train" in log and "evaluation (2 trials)" in log
     ds = load_dataset(out / "stages/urban/s0/collect/dataset")
     assert ds.num_groups == 20 and ds.meta["algo"] == "td3"
 

@@ -1103,10 +1103,11 @@ def _device_line(dev: Mapping[str, Any]) -> str:
 
 
 def write_report(study: Study, wall_this_run: float,
-                 ver: Mapping[str, Any] | None = None) -> list[Path]:
+                 ver: Mapping[str, Any] | None = None, jobs: int = 1) -> list[Path]:
     """Writes every result file of ``study.out`` from the stages done so far.
 
-    ``ver``: :func:`versions` as at the start of the run (the commit the stages ran).
+    ``ver``: :func:`versions` as at the start of the run (the commit the stages ran);
+    ``jobs``: how many stages this run let run at once.
     """
     from uavjax.evaluate import read_reward_curve
     from uavjax.plots import plot_reward_curves
@@ -1155,7 +1156,8 @@ def write_report(study: Study, wall_this_run: float,
         "stages": stages, "stages_done": sum(v is not None for v in stages.values()),
         "stages_total": len(stages), "wall_s_stages": done_wall,
         "cpu_s_stages": done_cpu,
-        "wall_s_this_invocation": wall_this_run, "versions": ver,
+        "wall_s_this_invocation": wall_this_run, "jobs_this_invocation": jobs,
+        "versions": ver,
     })
     _write_json(out / "study.json", everything)
     devices = sorted({json.dumps(v["device"], sort_keys=True)
@@ -1216,7 +1218,8 @@ def _duration(seconds: float) -> str:
 class Progress:
     """One progress line for the whole study on the terminal (rewritten in place), or
     plain lines elsewhere (a log file, CI): at each stage's start and end, and every
-    ``every`` seconds during a training."""
+    ``every`` seconds while a training runs. Several stages may run at once
+    (``--jobs``): the line then names each of them."""
 
     def __init__(self, total: int, stream=None, every: float = 60.0):
         self.total, self.every = total, every
@@ -1227,6 +1230,8 @@ class Progress:
         self._stop: threading.Event | None = None
         self._thread: threading.Thread | None = None
         self._status = ""
+        #: index -> (stage, poll, start time) of the stages running now
+        self._running: dict[int, tuple[Stage, Callable[[], str | None] | None, float]] = {}
 
     def _write(self, text: str, *, keep: bool) -> None:
         with self._lock:
@@ -1247,39 +1252,52 @@ class Progress:
         if self.tty:
             self._write(text, keep=False)
 
+    def _status_text(self, *, polled: bool) -> str:
+        now = time.perf_counter()
+        parts = []
+        for i, (st, poll, t_stage) in sorted(self._running.items()):
+            text = poll() if (polled and poll is not None) else None
+            head = (f"stage {i}/{self.total}: {st.title}" if len(self._running) == 1
+                    else f"{i}: {st.title}")
+            parts.append(f"{head} — {text}, {_duration(now - t_stage)}" if text else
+                         f"{head} …")
+        lead = f"{len(self._running)} stages running: " if len(self._running) > 1 else ""
+        return f"{lead}{'; '.join(parts)} [{_duration(now - self.t0)}]"
+
     def start(self, index: int, st: Stage, poll: Callable[[], str | None] | None = None
               ) -> None:
-        head = f"stage {index}/{self.total}: {st.title}"
+        """Stage ``index`` starts; ``poll()`` says how far it is (trainings)."""
         if not self.tty:
-            self.line(f"{head} …")
-        self._set_status(f"{head} … [{_duration(time.perf_counter() - self.t0)}]")
-        if poll is None:
-            return
-        stop = threading.Event()
-        t_stage = time.perf_counter()
+            self.line(f"stage {index}/{self.total}: {st.title} …")
+        self._running[index] = (st, poll, time.perf_counter())
+        self._set_status(self._status_text(polled=False))
+        if self._thread is None:
+            self._stop = threading.Event()
+            self._thread = threading.Thread(target=self._loop, args=(self._stop,),
+                                            daemon=True)
+            self._thread.start()
 
-        def loop():
-            last = time.perf_counter()
-            while not stop.wait(1.0):
-                text = poll()
-                now = time.perf_counter()
-                status = (f"{head} — {text or '…'}, {_duration(now - t_stage)} "
-                          f"[{_duration(now - self.t0)}]")
-                if self.tty:
-                    self._set_status(status)
-                elif now - last >= self.every:
-                    self.line(status)
-                    last = now
-
-        self._stop, self._thread = stop, threading.Thread(target=loop, daemon=True)
-        self._thread.start()
+    def _loop(self, stop: threading.Event) -> None:
+        last = time.perf_counter()
+        while not stop.wait(1.0):
+            running = dict(self._running)
+            if not running:
+                continue
+            if self.tty:
+                self._set_status(self._status_text(polled=True))
+            elif (time.perf_counter() - last >= self.every
+                  and any(poll is not None for _, poll, _ in running.values())):
+                self.line(self._status_text(polled=True))
+                last = time.perf_counter()
 
     def end(self, index: int, st: Stage, text: str) -> None:
-        if self._stop is not None:
+        """Stage ``index`` ended; ``text`` says how."""
+        self._running.pop(index, None)
+        if not self._running and self._stop is not None:
             self._stop.set()
             self._thread.join()
             self._stop = self._thread = None
-        self._status = ""
+        self._status = self._status_text(polled=False) if self._running else ""
         self.line(f"stage {index}/{self.total}: {st.title}: {text} "
                   f"[{_duration(time.perf_counter() - self.t0)}]")
 
@@ -1330,16 +1348,24 @@ def _summary_of(st: Stage, result: Mapping[str, Any]) -> str:
     return ""
 
 
-def run_stage(study: Study, st: Stage, state: str) -> dict[str, Any]:
-    """Runs one stage in its directory and writes its ``DONE.json``."""
-    import gc
-
-    import jax
-
+def prepare_stage_dir(study: Study, st: Stage, state: str) -> Path:
+    """The stage's directory, emptied unless the stage resumes."""
     d = study.dir(st.id)
     if state != "resume":
         shutil.rmtree(d, ignore_errors=True)
     d.mkdir(parents=True, exist_ok=True)
+    return d
+
+
+def run_stage(study: Study, st: Stage, state: str, *, prepared: bool = False
+              ) -> dict[str, Any]:
+    """Runs one stage in its directory and writes its ``DONE.json``
+    (``prepared``: :func:`prepare_stage_dir` was called already)."""
+    import gc
+
+    import jax
+
+    d = study.dir(st.id) if prepared else prepare_stage_dir(study, st, state)
     fp = study.fingerprint(st)
     inputs = {dep: study.record(dep)["run_id"] for dep in st.deps}
     started = _read_json(d / STAGE_FILE) if state == "resume" else None
@@ -1387,9 +1413,107 @@ def print_plan(study: Study, stream) -> None:
             stream.write(f"       {st.command()}\n")
 
 
-def run_study(study: Study, *, stream=None, progress_every: float = 60.0) -> int:
-    """Runs every stage not done yet, in order; writes the results. Returns the exit
-    code."""
+def _failure_message(e: BaseException, log: Path) -> str:
+    """One line for a failed stage; the traceback of an unexpected error goes to its
+    log."""
+    msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+    if not isinstance(e, StageError | ConfigError):
+        import traceback
+
+        with log.open("a") as f:
+            traceback.print_exception(e, file=f)
+        return f"{type(e).__name__}: {msg}"
+    return msg + (f" (last lines: {_last_lines(log)})" if isinstance(e, StageError)
+                  else "")
+
+
+def _stage_worker(settings: Settings, stage_id: str, state: str, cache: Path | None,
+                  conn) -> None:
+    """Runs one stage in a process of its own (``--jobs``); sends ``None`` or the
+    failure's one line through ``conn``."""
+    with _sigterm_interrupts(), _compile_cache(cache):
+        study = Study(settings)
+        st = study.by_id[stage_id]
+        d = prepare_stage_dir(study, st, state)
+        # What the libraries print outside Python (XLA, a crash) goes to the log too.
+        fd = os.open(d / LOG_FILE, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
+        os.dup2(fd, 1)
+        os.dup2(fd, 2)
+        os.close(fd)
+        try:
+            run_stage(study, st, state, prepared=True)
+            conn.send(None)
+        except KeyboardInterrupt:
+            sys.exit(EXIT_INTERRUPTED)
+        except Exception as e:
+            conn.send(_failure_message(e, study.dir(st.id) / LOG_FILE))
+            sys.exit(EXIT_FAILED)
+
+
+class _Workers:
+    """Up to ``jobs`` stages at once, each in a spawned process (JAX does not survive a
+    fork); ``finished()`` waits for the next to end."""
+
+    def __init__(self, study: Study, cache: Path | None):
+        import multiprocessing as mp
+
+        self.study, self.cache = study, cache
+        self.ctx = mp.get_context("spawn")
+        self.running: dict[str, tuple[Any, Any]] = {}  # stage id -> (process, conn)
+
+    def start(self, st: Stage, state: str) -> None:
+        recv, send = self.ctx.Pipe(duplex=False)
+        proc = self.ctx.Process(target=_stage_worker, name=f"uavjax stage {st.id}",
+                                args=(self.study.s, st.id, state, self.cache, send))
+        proc.start()
+        send.close()
+        self.running[st.id] = (proc, recv)
+
+    def finished(self) -> list[tuple[str, str | None]]:
+        """Waits until at least one stage ends; ``(stage id, None or its failure)``."""
+        from multiprocessing.connection import wait
+
+        wait([proc.sentinel for proc, _ in self.running.values()])
+        done = []
+        for sid, (proc, conn) in list(self.running.items()):
+            if proc.is_alive():
+                continue
+            proc.join()
+            msg = conn.recv() if conn.poll() else None
+            conn.close()
+            del self.running[sid]
+            if proc.exitcode == EXIT_INTERRUPTED:
+                raise KeyboardInterrupt
+            if proc.exitcode != 0 and msg is None:
+                msg = f"its process exited with code {proc.exitcode}"
+            done.append((sid, msg))
+        return done
+
+    def stop(self, grace: float = 120.0) -> None:
+        """Asks every running stage to stop (SIGTERM: a training keeps its checkpoint)
+        and waits for them, then kills what is left."""
+        for proc, _ in self.running.values():
+            if proc.is_alive():
+                proc.terminate()
+        deadline = time.monotonic() + grace
+        for proc, conn in self.running.values():
+            proc.join(max(0.0, deadline - time.monotonic()))
+            if proc.is_alive():
+                proc.kill()
+                proc.join()
+            conn.close()
+        self.running.clear()
+
+
+def run_study(study: Study, *, stream=None, progress_every: float = 60.0, jobs: int = 1,
+              cache: Path | None = None) -> int:
+    """Runs every stage not done yet and writes the results. Returns the exit code.
+
+    ``jobs == 1``: the stages run one after another in this process, in plan order.
+    ``jobs > 1``: up to ``jobs`` stages whose inputs are done run at once, each in a
+    process of its own (``cache``: the compilation cache those processes use); a failed
+    stage stops new ones from starting and the running ones finish.
+    """
     stream = stream if stream is not None else sys.stdout
     stages = study.selected()
     total = len(study.stages)
@@ -1404,53 +1528,96 @@ def run_study(study: Study, *, stream=None, progress_every: float = 60.0) -> int
         prog.line(f"all {len(stages)} stages already done; rewriting the results")
     else:
         prog.line(f"{done} of {len(stages)} stages already done; {todo} to run "
-                  f"(results in {study.out})")
+                  f"(results in {study.out}" + (f"; up to {jobs} at once" if jobs > 1
+                                                else "") + ")")
     code = 0
-    last_scene = None
-    try:
-        for st in stages:
-            if last_scene is not None and st.scene != last_scene:
-                write_report(study, time.perf_counter() - t0, ver)
-            last_scene = st.scene
-            state, why = study.status(st)
-            if state == "done":
-                continue
-            if state == "wait":
-                raise StageError(f"{st.title}: {why} (a stage it needs did not finish)")
-            i = index[st.id]
-            poll = (_episodes_poll(study.dir(st.id) / "run", study.s.episodes)
-                    if st.kind == "train" else None)
-            prog.start(i, st, poll)
-            note = {"resume": " (resuming)", "redo": f" (redo: {why})"}.get(state, "")
-            try:
-                rec = run_stage(study, st, state)
-            except KeyboardInterrupt:
-                prog.end(i, st, "interrupted")
-                raise
-            except Exception as e:
-                prog.end(i, st, "FAILED")
-                msg = str(e).strip().splitlines()[0] if str(e).strip() else type(
-                    e).__name__
-                log = study.dir(st.id) / LOG_FILE
-                if not isinstance(e, StageError | ConfigError):
-                    with log.open("a") as f:
-                        import traceback
+    workers = _Workers(study, cache) if jobs > 1 else None
+    pending = [st for st in stages if states[st.id] != "done"]
+    scenes_left = {sc: sum(st.scene == sc for st in pending) for sc in study.s.scenes}
 
-                        traceback.print_exc(file=f)
-                    msg = f"{type(e).__name__}: {msg}"
-                print(f"error: stage {i}/{total} ({st.title}) failed: {msg}; see {log}"
-                      + (f" (last lines: {_last_lines(log)})" if isinstance(
-                          e, StageError) else ""), file=sys.stderr)
-                code = EXIT_FAILED
-                break
-            summary = _summary_of(st, rec["result"])
-            prog.end(i, st, f"done in {_duration(rec['wall_s'])}{note}"
-                     + (f" — {summary}" if summary else ""))
+    def begin(st: Stage, state: str, why: str) -> None:
+        poll = (_episodes_poll(study.dir(st.id) / "run", study.s.episodes)
+                if st.kind == "train" else None)
+        prog.start(index[st.id], st, poll)
+        notes[st.id] = {"resume": " (resuming)", "redo": f" (redo: {why})"}.get(state, "")
+
+    def ended(st: Stage, failure: str | None) -> None:
+        nonlocal code
+        i = index[st.id]
+        if failure is not None:
+            prog.end(i, st, "FAILED")
+            print(f"error: stage {i}/{total} ({st.title}) failed: {failure}; see "
+                  f"{study.dir(st.id) / LOG_FILE}", file=sys.stderr)
+            code = EXIT_FAILED
+            return
+        rec = study.record(st.id) or {"wall_s": 0.0, "result": {}}
+        summary = _summary_of(st, rec["result"])
+        prog.end(i, st, f"done in {_duration(rec['wall_s'])}{notes[st.id]}"
+                 + (f" — {summary}" if summary else ""))
+        scenes_left[st.scene] -= 1
+        if scenes_left[st.scene] == 0 and any(scenes_left.values()):
+            write_report(study, time.perf_counter() - t0, ver, jobs)  # a scene is complete
+
+    notes: dict[str, str] = {}
+    try:
+        while pending and code == 0:
+            study.forget()
+            running = set() if workers is None else set(workers.running)
+            ready = []
+            for st in pending:
+                if st.id in running:
+                    continue
+                state, why = study.status(st)
+                if state == "wait":
+                    if not any(d in running or d in {p.id for p in pending}
+                               for d in st.deps):
+                        raise StageError(f"{st.title}: {why} (a stage it needs did not "
+                                         "finish)")
+                    continue
+                ready.append((st, state, why))
+            if workers is None:
+                st, state, why = ready[0]
+                begin(st, state, why)
+                try:
+                    run_stage(study, st, state)
+                    failure = None
+                except KeyboardInterrupt:
+                    prog.end(index[st.id], st, "interrupted")
+                    raise
+                except Exception as e:
+                    failure = _failure_message(e, study.dir(st.id) / LOG_FILE)
+                pending.remove(st)
+                ended(st, failure)
+                continue
+            if not ready and not workers.running:
+                raise StageError("no stage can start (a dependency cycle)")
+            # the depth encoders first: every depth training waits for its scene's
+            ready.sort(key=lambda r: r[0].kind != "encoder")
+            for st, state, why in ready[:max(0, jobs - len(workers.running))]:
+                begin(st, state, why)
+                workers.start(st, state)
+            for sid, failure in workers.finished():
+                st = study.by_id[sid]
+                pending.remove(st)
+                ended(st, failure)
+        if workers is not None and workers.running:  # a stage failed: let the rest end
+            while workers.running:
+                for sid, failure in workers.finished():
+                    ended(study.by_id[sid], failure)
     except KeyboardInterrupt:
+        if workers is not None:
+            for sid in list(workers.running):
+                prog.end(index[sid], study.by_id[sid], "interrupted")
+            workers.stop()
         print("\ninterrupted; run the same command again to resume", file=sys.stderr)
         code = EXIT_INTERRUPTED
+    except StageError as e:
+        print(f"error: {e}", file=sys.stderr)
+        code = EXIT_FAILED
     finally:
-        write_report(study, time.perf_counter() - t0, ver)
+        if workers is not None and workers.running:
+            workers.stop()
+        write_report(study, time.perf_counter() - t0, ver, jobs)
     if code == 0:
         stream.write("\n" + (study.out / "tables.md").read_text())
         unmatched = [p for p in study.s.labels if not any(
@@ -1504,6 +1671,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--stop-after", choices=PHASES,
                    help="stop after this step of each timeline (e.g. collect, to label "
                    "the groups by hand before the rest)")
+    p.add_argument("--jobs", type=int, default=1, metavar="N",
+                   help="run up to N stages at once whose inputs are done, each in a "
+                   "process of its own (default 1: one after another). On a GPU, 6-8 "
+                   "trainings share it well; on a 2-core CPU, 1")
     p.add_argument("--dry-run", action="store_true", help="print the plan and exit")
     p.add_argument("--no-compile-cache", action="store_true",
                    help="do not keep compiled programs in OUT/.jax_cache (the evaluation "
@@ -1532,6 +1703,8 @@ def parse_settings(args: argparse.Namespace) -> Settings:
         raise ConfigError(f"--trials: must be >= 1, got {args.trials}")
     if args.num_envs is not None and args.num_envs < 1:
         raise ConfigError(f"--num-envs: must be >= 1, got {args.num_envs}")
+    if args.jobs < 1:
+        raise ConfigError(f"--jobs: must be >= 1, got {args.jobs}")
     if args.progress_every <= 0:
         raise ConfigError(f"--progress-every: must be > 0, got {args.progress_every}")
     if args.config is not None and not args.config.is_file():
@@ -1628,9 +1801,12 @@ def main(argv: list[str] | None = None) -> int:
         if args.dry_run:
             print_plan(study, sys.stdout)
             return 0
-        with _locked(settings.out), _sigterm_interrupts(), _compile_cache(
-                None if args.no_compile_cache else settings.out / ".jax_cache"):
-            return run_study(study, progress_every=args.progress_every)
+        if args.jobs > 1:  # stages share the GPU: none may take most of its memory
+            os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
+        cache = None if args.no_compile_cache else settings.out / ".jax_cache"
+        with _locked(settings.out), _sigterm_interrupts(), _compile_cache(cache):
+            return run_study(study, progress_every=args.progress_every, jobs=args.jobs,
+                             cache=cache)
     except ConfigError as e:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
