@@ -27,6 +27,8 @@ are done with the same settings and inputs, redoes those whose settings or input
 changed (e.g. a new ``--labels`` file redoes labels, classifier and the -H models; a new
 ``--trials`` only the evaluations), and continues an interrupted training from its last
 checkpoint (``train --resume``). One progress line follows the whole study.
+``--jobs N`` runs up to N stages at once whose inputs are done (the baselines, the
+scenes and the seeds are independent), each in a spawned process writing to its log.
 
 Results, in ``OUT`` (default ``results/``), rewritten after every scene and at the end:
 
