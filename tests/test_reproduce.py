@@ -6,6 +6,7 @@ import csv
 import datetime
 import json
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -349,3 +350,32 @@ def test_whole_study_tiny_then_rerun_skips(tmp_path, encoder16, capsys):
     assert res["source"] == f"expert:{ExpertRule().rule}"  # the library's default rule
     assert res["avoidance"] + res["normal"] == 20
     shutil.rmtree(d)
+
+
+def test_progress_names_every_running_stage():
+    """Off a terminal: a line at each start and end, and, while trainings run, one
+    status line naming every running stage with how far its training is."""
+    import io
+    import time
+
+    study = Study(Settings(scenes=("urban",), out=Path("/nonexistent")))
+    a, b = study.by_id["urban/s0/train_ddpg_sensors"], study.by_id["urban/s0/collect"]
+    stream = io.StringIO()
+    prog = reproduce.Progress(len(study.stages), stream, every=0.5)
+    prog.start(3, a, lambda: "7/1500 episodes")
+    prog.start(9, b)
+    time.sleep(2.5)
+    prog.end(9, b, "done in 0:02")
+    prog.end(3, a, "done in 0:03")
+    lines = stream.getvalue().splitlines()
+    assert lines[0] == "stage 3/15: train DDPG (distance sensor) urban s0 …"
+    assert lines[1] == "stage 9/15: collect 2000 groups urban s0 …"
+    status = [ln for ln in lines if ln.startswith("2 stages running: ")]
+    assert status, lines
+    assert ("3: train DDPG (distance sensor) urban s0 — 7/1500 episodes, 0:0" in status[0]
+            and "; 9: collect 2000 groups urban s0 …" in status[0])
+    ends = [ln for ln in lines if ": done in" in ln]
+    assert ends[0].startswith("stage 9/15: collect 2000 groups urban s0: done in 0:02 [")
+    assert ends[1].startswith("stage 3/15: train DDPG (distance sensor) urban s0: done")
+    assert lines[-1] == ends[1]
+    assert prog._thread is None  # the status thread stopped with the last stage
