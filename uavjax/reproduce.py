@@ -1234,6 +1234,7 @@ class Progress:
         self._status = ""
         #: index -> (stage, poll, start time) of the stages running now
         self._running: dict[int, tuple[Stage, Callable[[], str | None] | None, float]] = {}
+        self._run_lock = threading.Lock()
 
     def _write(self, text: str, *, keep: bool) -> None:
         with self._lock:
@@ -1256,22 +1257,31 @@ class Progress:
 
     def _status_text(self, *, polled: bool) -> str:
         now = time.perf_counter()
+        with self._run_lock:
+            running = sorted(self._running.items())
         parts = []
-        for i, (st, poll, t_stage) in sorted(self._running.items()):
+        for i, (st, poll, t_stage) in running:
             text = poll() if (polled and poll is not None) else None
-            head = (f"stage {i}/{self.total}: {st.title}" if len(self._running) == 1
+            head = (f"stage {i}/{self.total}: {st.title}" if len(running) == 1
                     else f"{i}: {st.title}")
             parts.append(f"{head} — {text}, {_duration(now - t_stage)}" if text else
                          f"{head} …")
-        lead = f"{len(self._running)} stages running: " if len(self._running) > 1 else ""
-        return f"{lead}{'; '.join(parts)} [{_duration(now - self.t0)}]"
+        lead = f"{len(running)} stages running: " if len(running) > 1 else ""
+        clock = f" [{_duration(now - self.t0)}]"
+        body = f"{lead}{'; '.join(parts)}"
+        if self.tty:  # one line of the terminal, rewritten in place
+            width = shutil.get_terminal_size().columns - len(clock) - 1
+            if len(body) > width:
+                body = body[:max(0, width - 1)] + "…"
+        return body + clock
 
     def start(self, index: int, st: Stage, poll: Callable[[], str | None] | None = None
               ) -> None:
         """Stage ``index`` starts; ``poll()`` says how far it is (trainings)."""
         if not self.tty:
             self.line(f"stage {index}/{self.total}: {st.title} …")
-        self._running[index] = (st, poll, time.perf_counter())
+        with self._run_lock:
+            self._running[index] = (st, poll, time.perf_counter())
         self._set_status(self._status_text(polled=False))
         if self._thread is None:
             self._stop = threading.Event()
@@ -1282,7 +1292,8 @@ class Progress:
     def _loop(self, stop: threading.Event) -> None:
         last = time.perf_counter()
         while not stop.wait(1.0):
-            running = dict(self._running)
+            with self._run_lock:
+                running = dict(self._running)
             if not running:
                 continue
             if self.tty:
@@ -1294,7 +1305,8 @@ class Progress:
 
     def end(self, index: int, st: Stage, text: str) -> None:
         """Stage ``index`` ended; ``text`` says how."""
-        self._running.pop(index, None)
+        with self._run_lock:
+            self._running.pop(index, None)
         if not self._running and self._stop is not None:
             self._stop.set()
             self._thread.join()
