@@ -1,7 +1,23 @@
-"""Shared fixtures: the preset scenes, built once per session."""
+"""Shared fixtures: the preset scenes, built once per session.
 
-import jax
-import pytest
+A persistent JAX compilation cache, one per test run, shared by the xdist workers and
+every process the tests start (set here, before jax is imported, in the process that
+starts the workers): many tests compile the same tiny trainings, CLIs and their
+resumes. ``JAX_COMPILATION_CACHE_DIR`` set by the user wins.
+"""
+
+import atexit
+import os
+import shutil
+import tempfile
+
+if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
+    _cache = tempfile.mkdtemp(prefix="uavjax-tests-jax-cache-")
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = _cache
+    atexit.register(shutil.rmtree, _cache, True)
+
+import jax  # noqa: E402
+import pytest  # noqa: E402
 
 from uavjax.scenes import PRESETS, make_scene
 
