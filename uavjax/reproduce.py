@@ -1460,7 +1460,7 @@ def _stage_worker(settings: Settings, stage_id: str, state: str, cache: Path | N
         except KeyboardInterrupt:
             sys.exit(EXIT_INTERRUPTED)
         except Exception as e:
-            conn.send(_failure_message(e, study.dir(st.id) / LOG_FILE))
+            conn.send(_failure_message(e, d / LOG_FILE))
             sys.exit(EXIT_FAILED)
 
 
@@ -1572,25 +1572,28 @@ def run_study(study: Study, *, stream=None, progress_every: float = 60.0, jobs: 
         if scenes_left[st.scene] == 0 and any(scenes_left.values()):
             write_report(study, time.perf_counter() - t0, ver, jobs)  # a scene is complete
 
+    def ready() -> list[tuple[Stage, str, str]]:
+        """The pending stages not running whose inputs are done, with their states."""
+        study.forget()
+        running = set() if workers is None else set(workers.running)
+        unfinished = {p.id for p in pending}
+        out = []
+        for st in pending:
+            if st.id in running:
+                continue
+            state, why = study.status(st)
+            if state != "wait":
+                out.append((st, state, why))
+            elif not unfinished.intersection(st.deps):
+                raise StageError(f"{st.title}: {why} (a stage it needs did not finish)")
+        return out
+
     notes: dict[str, str] = {}
     try:
-        while pending and code == 0:
-            study.forget()
-            running = set() if workers is None else set(workers.running)
-            ready = []
-            for st in pending:
-                if st.id in running:
-                    continue
-                state, why = study.status(st)
-                if state == "wait":
-                    if not any(d in running or d in {p.id for p in pending}
-                               for d in st.deps):
-                        raise StageError(f"{st.title}: {why} (a stage it needs did not "
-                                         "finish)")
-                    continue
-                ready.append((st, state, why))
-            if workers is None:
-                st, state, why = ready[0]
+        # After a failure no stage starts; the running ones (--jobs) end first.
+        while (pending and code == 0) or (workers is not None and workers.running):
+            if code == 0 and workers is None:
+                st, state, why = ready()[0]
                 begin(st, state, why)
                 try:
                     run_stage(study, st, state)
@@ -1603,21 +1606,19 @@ def run_study(study: Study, *, stream=None, progress_every: float = 60.0, jobs: 
                 pending.remove(st)
                 ended(st, failure)
                 continue
-            if not ready and not workers.running:
-                raise StageError("no stage can start (a dependency cycle)")
-            # the depth encoders first: every depth training waits for its scene's
-            ready.sort(key=lambda r: r[0].kind != "encoder")
-            for st, state, why in ready[:max(0, jobs - len(workers.running))]:
-                begin(st, state, why)
-                workers.start(st, state)
+            if code == 0:
+                startable = ready()
+                if not startable and not workers.running:
+                    raise StageError("no stage can start (a dependency cycle)")
+                # the depth encoders first: every depth training waits for its scene's
+                startable.sort(key=lambda r: r[0].kind != "encoder")
+                for st, state, why in startable[:max(0, jobs - len(workers.running))]:
+                    begin(st, state, why)
+                    workers.start(st, state)
             for sid, failure in workers.finished():
                 st = study.by_id[sid]
                 pending.remove(st)
                 ended(st, failure)
-        if workers is not None and workers.running:  # a stage failed: let the rest end
-            while workers.running:
-                for sid, failure in workers.finished():
-                    ended(study.by_id[sid], failure)
     except KeyboardInterrupt:
         if workers is not None:
             for sid in list(workers.running):
