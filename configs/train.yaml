@@ -16,5 +16,7 @@ select_every: 10          # validate the policy (eval_trials trials, select_seed
                           # many chunks and at the end; the best one is evaluated and kept
                           # in best_policy.msgpack (0: evaluate the last policy)
 select_seed: 54321        # seed of the validation targets (≠ eval_seed)
+select_target: true       # at each validation, the target (Polyak-averaged) actor flies the
+                          # same trials as a candidate of its own
 max_env_steps: 0          # also stop after this many env steps (0: no limit)
 devices: all              # shard the envs, replay buffer and batch over all devices, or a count

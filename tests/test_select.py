@@ -65,18 +65,27 @@ def test_the_best_validated_chunk_is_kept(selected_run):
     lines = [m for m in read_jsonl(d / "metrics.jsonl") if "val/sr" in m]
     assert len(lines) >= 2  # every chunk after warm-up
     last_chunk = read_jsonl(d / "metrics.jsonl")[-1]["chunk"]
-    # Best by (SR, −weighted ASS), the later one on a tie; the last chunk competes.
-    scores = {m["chunk"]: (m["val/sr"], -(m["val/weighted_ass"] or math.inf))
-              for m in lines}
-    want = max(sorted(scores), key=lambda c: (scores[c], c))
+    # Best by (SR, −weighted ASS) over the online and the target actor of each
+    # validation; on a tie the later chunk, and within a chunk the online actor.
+    scores = {}
+    for m in lines:
+        assert "val/target_sr" in m  # train.select_target is on by default
+        for rank, which in ((1, "online"), (0, "target")):
+            pre = "val/" if which == "online" else "val/target_"
+            scores[(m["chunk"], rank)] = (
+                m[f"{pre}sr"], -(m[f"{pre}weighted_ass"] or math.inf))
+    want_chunk, want_rank = max(sorted(scores), key=lambda k: (scores[k], k))
+    want_actor = "online" if want_rank else "target"
     info = json.loads((d / "best_policy.json").read_text())
-    assert info["chunk"] == want and info["sr"] == scores[want][0]
-    assert lines[-1]["val/best_chunk"] == want or last_chunk not in scores
+    assert (info["chunk"], info["actor"]) == (want_chunk, want_actor)
+    assert info["sr"] == scores[(want_chunk, want_rank)][0]
+    assert lines[-1]["val/best_chunk"] == want_chunk or last_chunk not in {
+        c for c, _ in scores}
     ev = json.loads((d / "eval.json").read_text())
-    if want == last_chunk:
-        assert ev["policy"] == "last" or ev["policy"]["chunk"] == want
+    if (want_chunk, want_actor) == (last_chunk, "online"):
+        assert ev["policy"] == "last" or ev["policy"]["chunk"] == want_chunk
     else:
-        assert ev["policy"]["chunk"] == want
+        assert (ev["policy"]["chunk"], ev["policy"]["actor"]) == (want_chunk, want_actor)
         assert ev["policy"]["validation_sr"] == info["sr"]
     assert set(ev["last_policy"]) >= {"sr", "weighted_ass", "collision_rate"}
 
@@ -88,6 +97,7 @@ def test_evaluate_flies_the_selected_policy(selected_run, tmp_path):
     # The saved parameters are the validated ones: the validation trials again.
     val = evaluate.evaluate_run(d, 4, seed=54321, out=tmp_path / "v")
     assert val["policy"] == "selected" and val["policy_chunk"] == info["chunk"]
+    assert val["policy_actor"] == info["actor"]
     assert val["sr"] == info["sr"]
     assert val["weighted_ass"] == pytest.approx(info["weighted_ass"]) or (
         info["weighted_ass"] is None and val["weighted_ass"] is None)

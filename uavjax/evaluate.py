@@ -234,7 +234,7 @@ def evaluate_run(
 
     from uavjax.checkpoint import load_policy
 
-    params, policy_chunk = state.agent.actor_params, None
+    params, policy_chunk, policy_actor = state.agent.actor_params, None, "online"
     if not last:
         try:
             selected = load_policy(run_dir, params)
@@ -242,6 +242,7 @@ def evaluate_run(
             raise RunError(str(e)) from None
         if selected is not None:
             params, policy_chunk = selected[0], int(selected[1]["chunk"])
+            policy_actor = selected[1].get("actor", "online")
     seed = cfg.train.eval_seed if seed is None else int(seed)
     metrics, roll = evaluate_policy(trainer.env, trainer.act, params, trials, seed)
     model = model_label(cfg.agent.algo, cfg.env.obs, cfg.avoidance)
@@ -261,6 +262,7 @@ def evaluate_run(
         "policy": "last" if policy_chunk is None else "selected",
         "policy_chunk": int(meta.get("chunk", step)) if policy_chunk is None
         else policy_chunk,
+        "policy_actor": policy_actor,
         "episodes": int(meta.get("episodes", 0)),
         "env_steps": int(state.env_steps),
         "run_dir": str(run_dir),

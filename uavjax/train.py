@@ -200,24 +200,37 @@ def train(cfg, run_dir: Path, *, resume: bool = False, progress: bool = True,
         elif found is not None:  # saved after the checkpoint: that chunk is run again
             (run_dir / BEST_POLICY).unlink()
 
-    def host_actor():
-        return (distributed.to_host(ts.agent.actor_params) if sharded
-                else ts.agent.actor_params)
+    def host_actor(which="online"):
+        params = (ts.agent.actor_params if which == "online" else ts.agent.actor_target)
+        return distributed.to_host(params) if sharded else params
 
-    def validate(chunk, episodes, params):
-        """Validation metrics of ``params``; saves them if they are the best yet."""
+    # The candidates of each validation: the online actor, and with train.select_target
+    # the target actor (its Polyak average, a steadier policy) flown on the same trials.
+    candidates = ("online", "target") if tc.select_target else ("online",)
+
+    def validate(chunk, episodes, actors):
+        """Validation metrics of each actor of ``actors`` (``{which: params}``); saves
+        the best one if it beats the best yet (the online actor, then the later, on a
+        tie). Returns ``{which: metrics}``."""
         nonlocal best
-        m, _ = evaluate_policy(trainer.env, trainer.act, params, tc.eval_trials,
-                               tc.select_seed, run=run_eval)
-        ass = m["weighted_ass"]
-        score = (m["sr"], -ass if ass is not None else -math.inf)
-        if best is None or score >= best[0]:
-            best = (score, chunk)
-            save_policy(run_dir, params, {
-                "chunk": chunk, "episodes": episodes, "env_steps": int(ts.env_steps),
-                "score": list(score), "validation_trials": tc.eval_trials,
-                "validation_seed": tc.select_seed, "sr": m["sr"], "weighted_ass": ass})
-        return m
+        out = {}
+        for which, params in actors.items():
+            m, _ = evaluate_policy(trainer.env, trainer.act, params, tc.eval_trials,
+                                   tc.select_seed, run=run_eval)
+            ass = m["weighted_ass"]
+            score = (m["sr"], -ass if ass is not None else -math.inf)
+            better = (best is None or score > best[0]
+                      or (score == best[0] and which == "online"))
+            if better:
+                best = (score, chunk)
+                save_policy(run_dir, params, {
+                    "chunk": chunk, "actor": which, "episodes": episodes,
+                    "env_steps": int(ts.env_steps), "score": list(score),
+                    "validation_trials": tc.eval_trials,
+                    "validation_seed": tc.select_seed, "sr": m["sr"],
+                    "weighted_ass": ass})
+            out[which] = m
+        return out
 
     episodes_path = run_dir / "episodes.csv"
     new_file = not episodes_path.exists() or episodes_path.stat().st_size == 0
@@ -294,11 +307,15 @@ def train(cfg, run_dir: Path, *, resume: bool = False, progress: bool = True,
             }
             if (tc.select_every and chunk % tc.select_every == 0
                     and bool(np.any(out["learning"]))):
-                params = host_actor()  # with several processes, a collective
+                # with several processes, host_actor is a collective
+                actors = {w: host_actor(w) for w in candidates}
                 if primary:
-                    val = validate(chunk, episodes, params)
-                    stats["val/sr"] = val["sr"]
-                    stats["val/weighted_ass"] = val["weighted_ass"]
+                    val = validate(chunk, episodes, actors)
+                    stats["val/sr"] = val["online"]["sr"]
+                    stats["val/weighted_ass"] = val["online"]["weighted_ass"]
+                    if "target" in val:
+                        stats["val/target_sr"] = val["target"]["sr"]
+                        stats["val/target_weighted_ass"] = val["target"]["weighted_ass"]
                     stats["val/best_chunk"] = best[1]
             if losses:
                 learn = np.asarray(out["learning"])
@@ -314,9 +331,11 @@ def train(cfg, run_dir: Path, *, resume: bool = False, progress: bool = True,
             if primary:
                 bar.write(_summary(stats, rates))
                 if "val/sr" in stats:
+                    target = ("" if "val/target_sr" not in stats else
+                              f", target actor {stats['val/target_sr']:.2f}")
                     bar.write(f"validation ({tc.eval_trials} trials): SR "
-                              f"{stats['val/sr']:.2f}; best so far: chunk {best[1]}, SR "
-                              f"{best[0][0]:.2f}")
+                              f"{stats['val/sr']:.2f}{target}; best so far: chunk "
+                              f"{best[1]}, SR {best[0][0]:.2f}")
             if chunk % tc.checkpoint_every == 0:
                 save(chunk, {"chunk": chunk, "episodes": episodes, "ma_reward": ma,
                              "wall_s": stats["wall_s"]})
@@ -329,6 +348,8 @@ def train(cfg, run_dir: Path, *, resume: bool = False, progress: bool = True,
         # The evaluation runs in process 0 on one device, from a host copy (gathered by
         # every process: with several it is a collective).
         actor_params = host_actor()
+        final_actors = {w: (actor_params if w == "online" else host_actor(w))
+                        for w in candidates}
         if params_digest is not None:
             digest = distributed.local_digest(
                 (ts.agent.actor_params, ts.agent.critic_params))
@@ -346,15 +367,18 @@ def train(cfg, run_dir: Path, *, resume: bool = False, progress: bool = True,
         selected = None
         if tc.select_every:
             if best is None or best[1] != chunk:
-                validate(chunk, episodes, actor_params)  # the last policy competes too
+                validate(chunk, episodes, final_actors)  # the last policy competes too
             params, selected = load_policy(run_dir, jax.eval_shape(lambda: actor_params))
-        if selected is None or selected["chunk"] == chunk:
+        if selected is None or (selected["chunk"] == chunk
+                                and selected.get("actor", "online") == "online"):
             metrics = dict(last)
         else:
             metrics, _ = evaluate_policy(trainer.env, trainer.act, params,
                                          tc.eval_trials, tc.eval_seed, run=run_eval)
         metrics["policy"] = ("last" if selected is None else
-                             {"chunk": selected["chunk"], "episodes": selected["episodes"],
+                             {"chunk": selected["chunk"],
+                              "actor": selected.get("actor", "online"),
+                              "episodes": selected["episodes"],
                               "env_steps": selected["env_steps"],
                               "validation_sr": selected["sr"],
                               "validation_weighted_ass": selected["weighted_ass"]})
@@ -368,7 +392,8 @@ def train(cfg, run_dir: Path, *, resume: bool = False, progress: bool = True,
         _write_atomic(run_dir / "eval.json", json.dumps(metrics, indent=2))
         ass = metrics["weighted_ass"]
         which = ("the last policy" if selected is None else
-                 f"the policy of chunk {selected['chunk']} (best validation SR "
+                 f"the {selected.get('actor', 'online')} actor of chunk "
+                 f"{selected['chunk']} (best validation SR "
                  f"{selected['sr']:.2f}; the last policy's SR here: {last['sr']:.2f})")
         print(f"evaluation of {which}:")
         print(f"evaluation ({metrics['trials']} trials): SR {metrics['sr']:.2f}, "

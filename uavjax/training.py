@@ -58,6 +58,9 @@ class TrainConfig:
         "end, and evaluate the best one (0: evaluate the last policy)")
     select_seed: int = bounded(
         54321, 0, doc="seed of the validation targets (must differ from eval_seed)")
+    select_target: bool = bounded(
+        True, doc="validate the target (Polyak-averaged) actor too, as a candidate of "
+        "its own")
     max_env_steps: int = bounded(0, 0, doc="also stop after this many env steps (0: off)")
     devices: int | str = bounded(
         "all", doc="devices the envs, buffer and batch are sharded over: all or a count")
