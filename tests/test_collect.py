@@ -178,6 +178,36 @@ def test_collect_then_expert_labels(tmp_path):
                                       env_cfg.avoidance))
         assert log.labels[i] == ("avoidance" if want else "normal")
 
+    # The scene comes from the dataset's scene.npz, exactly as flown: labelling needs
+    # no rebuild (which differs in its last bits on another platform).
+    from uavjax.scenes import make_scene_fn
+
+    built = jax.jit(make_scene_fn(env_cfg.scene))(jax.random.key(0))
+    for f in ("box_center", "box_half", "cyl_center", "cyl_height", "start"):
+        np.testing.assert_array_equal(np.asarray(getattr(scene, f)),
+                                      np.asarray(getattr(built, f)))
+    import uavjax.scenes
+
+    real = uavjax.scenes.make_scene_fn
+    uavjax.scenes.make_scene_fn = lambda cfg: (lambda key: real(cfg)(key).replace(
+        box_center=real(cfg)(key).box_center + 1e-4))
+    try:
+        again, _ = collect.dataset_scene(ds)  # no rebuild: the perturbation is unseen
+        np.testing.assert_array_equal(np.asarray(again.box_center),
+                                      np.asarray(scene.box_center))
+        old = ds._replace(meta={k: v for k, v in ds.meta.items()
+                                if k != "scene_file_sha256"})
+        with pytest.raises(ConfigError, match="differs from the one the groups were"):
+            collect.dataset_scene(old)  # a dataset without scene.npz: rebuilt, checked
+    finally:
+        uavjax.scenes.make_scene_fn = real
+    blob = bytearray((out / collect.SCENE_FILE).read_bytes())
+    blob[len(blob) // 2] ^= 0xFF
+    (out / collect.SCENE_FILE).write_bytes(bytes(blob))
+    with pytest.raises(ConfigError, match="scene.npz: does not match meta.json"):
+        collect.dataset_scene(ds)
+    assert label.main([str(out), "--expert", "--overwrite"]) == 2
+
 
 
 @pytest.mark.slow

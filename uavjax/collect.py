@@ -33,10 +33,15 @@ A dataset is a directory (written to a temporary sibling, then renamed into plac
 * ``meta.json``: the format tag, the dataset ``id`` (the first 16 hex digits of the
   SHA-256 of ``groups.npz``: label files name it, so labels of another dataset are a
   one-line error), the source run, its whole config, the scene and a hash of its arrays,
-  the sizes, the collection settings and the feature names.
+  the sizes, the collection settings and the feature names;
+* ``scene.npz``: the whole scene the groups were flown in (every field of
+  :class:`uavjax.scenes.Scene`), for the expert labeller. Rebuilding it instead would
+  tie a dataset to the platform and scene code that made it: a scene built on a GPU
+  differs from the CPU's in its last bits.
 
-:func:`load_dataset` reads one back and checks it; :func:`dataset_scene` rebuilds the
-true scene for the expert labeller.
+:func:`load_dataset` reads one back and checks it; :func:`dataset_scene` gives the
+expert labeller the true scene (from ``scene.npz``, or rebuilt and checked for a
+dataset made before it existed).
 """
 
 from __future__ import annotations
@@ -61,6 +66,10 @@ from uavjax.files import replacing_dir
 FORMAT = "uavjax-hitl-dataset/1"
 GROUPS_FILE = "groups.npz"
 META_FILE = "meta.json"
+#: The true scene the groups were flown in (every array of :class:`uavjax.scenes.Scene`),
+#: so that the expert labeller needs no rebuild: a scene built on another platform (GPU
+#: against CPU) or by later scene code differs in its last bits.
+SCENE_FILE = "scene.npz"
 EXIT_BAD_INPUT = 2
 #: Arrays every dataset holds (``depth`` is optional).
 REQUIRED = ("features", "positions", "headings", "velocities", "targets", "ranges",
@@ -415,9 +424,18 @@ def _file_sha(path: Path) -> str:
     return h.hexdigest()
 
 
+def scene_arrays(scene) -> dict[str, np.ndarray]:
+    """A scene's fields as NumPy arrays (the contents of ``scene.npz``)."""
+    import dataclasses
+
+    return {f.name: np.asarray(getattr(scene, f.name)) for f in dataclasses.fields(scene)}
+
+
 def write_dataset(out: str | Path, arrays: Mapping[str, np.ndarray],
-                  meta: Mapping[str, Any], *, overwrite: bool = False) -> Path:
-    """Writes ``groups.npz`` and ``meta.json`` (with the dataset ``id``) atomically.
+                  meta: Mapping[str, Any], *, scene: Mapping[str, np.ndarray] | None = None,
+                  overwrite: bool = False) -> Path:
+    """Writes ``groups.npz``, ``meta.json`` (with the dataset ``id``) and, given
+    ``scene`` (:func:`scene_arrays`), ``scene.npz``, atomically.
 
     Raises:
       ConfigError: ``out`` exists and ``overwrite`` is False.
@@ -429,6 +447,9 @@ def write_dataset(out: str | Path, arrays: Mapping[str, np.ndarray],
         np.savez_compressed(tmp / GROUPS_FILE, **arrays)
         sha = _file_sha(tmp / GROUPS_FILE)
         full = {"format": FORMAT, "id": sha[:16], "groups_sha256": sha, **meta}
+        if scene is not None:
+            np.savez_compressed(tmp / SCENE_FILE, **scene)
+            full["scene_file_sha256"] = _file_sha(tmp / SCENE_FILE)
         (tmp / META_FILE).write_text(json.dumps(full, indent=2, sort_keys=True) + "\n")
     return out
 
@@ -486,22 +507,47 @@ def dataset_run_config(meta: Mapping[str, Any]):
 
 
 def dataset_scene(ds: Dataset):
-    """The true scene the groups were flown in, rebuilt and checked against its hash.
+    """``(scene, env_cfg)``: the true scene the groups were flown in and the source
+    run's env config.
+
+    The scene is read from ``scene.npz`` and checked against both hashes in
+    ``meta.json``. A dataset without it (written before it existed) has its scene
+    rebuilt from the config, which must then match the recorded hash exactly.
 
     Raises:
-      ConfigError: the rebuilt scene differs (the scene code or config changed since).
+      ConfigError: ``scene.npz`` is damaged, or the rebuilt scene differs.
     """
     import jax
+    import jax.numpy as jnp
 
-    from uavjax.scenes import make_scene_fn
+    from uavjax.scenes import Scene, make_scene_fn
 
     env_cfg = config_lib.from_dict(_env_config_type(), ds.meta["run_config"]["env"],
                                    prefix="env.")
+    path = ds.path / SCENE_FILE
+    if "scene_file_sha256" in ds.meta:
+        if not path.is_file():
+            raise ConfigError(f"{path}: missing ({META_FILE} records it)")
+        if _file_sha(path) != ds.meta["scene_file_sha256"]:
+            raise ConfigError(f"{path}: does not match {META_FILE} (damaged or replaced)")
+        import dataclasses
+
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                scene = Scene(**{f.name: jnp.asarray(z[f.name])
+                                 for f in dataclasses.fields(Scene)})
+        except Exception as e:  # zipfile / numpy raise many kinds; a missing field too
+            raise ConfigError(f"{path}: cannot read it ({type(e).__name__})") from None
+        if scene_sha(scene) != ds.meta.get("scene_sha256"):
+            raise ConfigError(f"{path}: not the scene {META_FILE} records")
+        return scene, env_cfg
     scene = jax.jit(make_scene_fn(env_cfg.scene))(jax.random.key(0))
     if scene_sha(scene) != ds.meta.get("scene_sha256"):
         raise ConfigError(f"{ds.path}: the scene rebuilt from {META_FILE} differs from "
-                          "the one the groups were flown in (scene code or config "
-                          "changed since collection)")
+                          "the one the groups were flown in (the scene code or config "
+                          "changed since collection, or it was collected on another "
+                          f"platform; datasets with a {SCENE_FILE} do not need the "
+                          "rebuild: collect again)")
     return scene, env_cfg
 
 
@@ -572,7 +618,8 @@ def collect(run_dir: str | Path, out: str | Path | None = None,
         "range": cfg.env.sensors.range,
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     }
-    path = write_dataset(out, arrays, meta, overwrite=overwrite)
+    path = write_dataset(out, arrays, meta, scene=scene_arrays(env.scene),
+                         overwrite=overwrite)
     log(f"collect: {len(t)} groups ({int(near.sum())} near an obstacle) from "
         f"{meta['env_steps_flown']} env steps; wrote {path} "
         f"(id {json.loads((path / META_FILE).read_text())['id']})")

@@ -768,7 +768,7 @@ def merge_datasets(parts: Sequence[Any], out: Path, *, seed: int,
     Raises:
       ConfigError: the parts were flown in different scenes or have other features.
     """
-    from uavjax.collect import write_dataset
+    from uavjax.collect import dataset_scene, scene_arrays, write_dataset
 
     first = parts[0]
     for p in parts[1:]:
@@ -789,7 +789,7 @@ def merge_datasets(parts: Sequence[Any], out: Path, *, seed: int,
     perm = np.random.default_rng(seed).permutation(len(arrays["episode"]))
     arrays = {k: v[perm] for k, v in arrays.items()}
     meta = {k: v for k, v in first.meta.items()
-            if k not in ("format", "id", "groups_sha256")}
+            if k not in ("format", "id", "groups_sha256", "scene_file_sha256")}
     meta.update({
         "groups": int(len(perm)),
         "near_groups": int(sum(int(p.meta.get("near_groups", 0)) for p in parts)),
@@ -802,7 +802,9 @@ def merge_datasets(parts: Sequence[Any], out: Path, *, seed: int,
                      "collect": p.meta.get("collect")}
                     for lab, p in zip(labels, parts, strict=True)],
     })
-    return write_dataset(out, arrays, meta, overwrite=True)
+    scene = (scene_arrays(dataset_scene(first)[0]) if "scene_file_sha256" in first.meta
+             else None)
+    return write_dataset(out, arrays, meta, scene=scene, overwrite=True)
 
 
 # --------------------------------------------------------------------------- figures
