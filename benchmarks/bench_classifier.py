@@ -7,11 +7,21 @@ each, over ``--splits`` held-out splits (whole episodes, 20 %), and prints the h
 F1, precision, recall and accuracy (mean ± sd over the splits) and the share of
 avoidance groups. ``--sizes`` repeats it on the first N groups of each split's training
 rows (a learning curve). JSON to ``benchmarks/results/classifier_<device>.json``.
+
+``--inputs`` compares what the classifier reads (the question is how much of the rule's
+information the features carry): ``recorded`` (the dataset's feature vectors, as
+``python -m uavjax.classifier`` trains on), ``sensors`` (all 12 range readings and φ, ζ,
+whatever the observation mode), ``sensors+bearing`` (also the horizontal reading
+interpolated at the target's bearing and the nearest within 30° of it, engineered for
+the rule). Each rule also prints a bound that needs no learning: per step, how well
+"the interpolated reading at the target's bearing < look-ahead" matches the rule's
+horizontal half (its ray at the UAV's height only).
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import sys
 import time
 from pathlib import Path
@@ -30,6 +40,52 @@ def parse_rules(text: str) -> list[tuple[float, float, str]]:
     return out
 
 
+INPUTS = ("recorded", "sensors", "sensors+bearing")
+
+
+def bearing_readings(ds) -> np.ndarray:
+    """``[G, h, 2]`` (m): the horizontal reading interpolated at the target's bearing
+    (the range when the target is behind, outside the ±90° fan) and the nearest
+    horizontal reading within 30° of that bearing."""
+    from uavjax.sensors import HORIZONTAL, HORIZONTAL_YAW_DEG
+
+    names = ds.meta["feature_names"]
+    yaw = ds.arrays["features"][..., names.index("yaw_error")] * 180.0  # [G, h] (°)
+    horiz = ds.arrays["ranges"][..., HORIZONTAL]  # [G, h, 7], yaw −90 … 90
+    fan = np.asarray(HORIZONTAL_YAW_DEG)
+    rng = float(ds.meta["range"])
+    flat_yaw, flat_r = yaw.reshape(-1), horiz.reshape(-1, len(fan))
+    interp = np.array([np.interp(a, fan, r) if abs(a) <= 90 else rng
+                       for a, r in zip(flat_yaw, flat_r, strict=True)]).reshape(yaw.shape)
+    near = np.where(np.abs(fan - yaw[..., None]) <= 30, horiz, rng).min(axis=-1)
+    return np.stack([interp, near], axis=-1).astype(np.float32)
+
+
+def input_features(ds, name: str) -> np.ndarray:
+    """``[G, h, F]``: the classifier's input ``name`` (one of ``INPUTS``)."""
+    x = ds.arrays["features"].astype(np.float32)
+    if name == "recorded":
+        return x
+    names = ds.meta["feature_names"]
+    tail = x[..., names.index("heading_x"):]  # φ and ζ
+    rng = float(ds.meta["range"])
+    out = [ds.arrays["ranges"].astype(np.float32) / rng, tail]
+    if name == "sensors+bearing":
+        out.append(bearing_readings(ds) / rng)
+    return np.concatenate(out, axis=-1)
+
+
+def proxy_f1(ds, lookahead: float) -> float:
+    """Per-step F1 of "interpolated reading at the target's bearing < lookahead" against
+    the rule's horizontal half at that look-ahead (no climb ray, no learning)."""
+    from uavjax.label import ExpertRule, expert_verdicts
+
+    truth = expert_verdicts(ds, ExpertRule("any", lookahead, 0.0))
+    pred = bearing_readings(ds)[..., 0] < lookahead
+    tp, fp, fn = (pred & truth).sum(), (pred & ~truth).sum(), (~pred & truth).sum()
+    return float(2 * tp / max(2 * tp + fp + fn, 1))
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("dataset", type=Path)
@@ -37,6 +93,8 @@ def main(argv: list[str] | None = None) -> int:
                    "25:2:any", help="look-ahead:climb:any|last, comma separated")
     p.add_argument("--splits", type=int, default=3, help="held-out splits (seeds)")
     p.add_argument("--sizes", default="", help="training-set sizes (default: all)")
+    p.add_argument("--inputs", default="recorded",
+                   help=f"classifier inputs, comma separated: {', '.join(INPUTS)}")
     p.add_argument("--json", type=Path, default=None)
     args = p.parse_args(argv)
 
@@ -49,6 +107,11 @@ def main(argv: list[str] | None = None) -> int:
     env = _common.print_environment("avoidance classifier against the expert rule")
     ds = load_dataset(args.dataset)
     x, ep = ds.arrays["features"], ds.arrays["episode"]
+    inputs = _common.str_list(args.inputs)
+    bad = [i for i in inputs if i not in INPUTS]
+    if bad:
+        p.error(f"--inputs: {bad[0]!r} is not one of {', '.join(INPUTS)}")
+    xs = {name: input_features(ds, name) for name in inputs}
     sizes = _common.int_list(args.sizes) if args.sizes else [0]
     cfg = clf.ClassifierConfig(holdout=0.0)
     predict = clf.make_predict(cfg)
@@ -56,13 +119,16 @@ def main(argv: list[str] | None = None) -> int:
     print(f"dataset {ds.path} (id {ds.id}): {ds.num_groups} groups, "
           f"{len(np.unique(ep))} episodes, features {list(x.shape[1:])}; classifier "
           f"{cfg.hidden}, l2 {cfg.l2}, {cfg.steps} steps\n")
-    print("| look-ahead (m) | climb (m) | rule | train groups | avoidance share | "
+    print("| look-ahead (m) | climb (m) | rule | inputs | train groups | avoidance share | "
           "held-out F1 | precision | recall | accuracy |")
-    print("|---:|---:|---|---:|---:|---:|---:|---:|---:|")
+    print("|---:|---:|---|---|---:|---:|---:|---:|---:|---:|")
+    bounds = {}
     for la, climb, rule in parse_rules(args.rules):
         v = expert_verdicts(ds, ExpertRule(rule, la, climb))
         y = (v.any(axis=1) if rule == "any" else v[:, -1]).astype(np.int8)
-        for size in sizes:
+        if la not in bounds and "sensors+bearing" in inputs:
+            bounds[la] = proxy_f1(ds, la)
+        for (name, x), size in itertools.product(xs.items(), sizes):
             runs = []
             t0 = time.perf_counter()
             for split in range(args.splits):
@@ -76,22 +142,27 @@ def main(argv: list[str] | None = None) -> int:
             stat = {k: (float(np.mean([r[k] for r in runs])),
                         float(np.std([r[k] for r in runs])))
                     for k in ("f1", "precision", "recall", "accuracy")}
-            row = {"lookahead": la, "climb": climb, "rule": rule,
+            row = {"lookahead": la, "climb": climb, "rule": rule, "inputs": name,
                    "avoidance_share": float(y.mean()),
                    "train_groups": int(np.mean([r["train"] for r in runs])),
                    "splits": runs, **{k: v[0] for k, v in stat.items()},
                    **{f"{k}_sd": v[1] for k, v in stat.items()},
                    "seconds": time.perf_counter() - t0}
             rows.append(row)
-            print(f"| {la:g} | {climb:g} | {rule} | {row['train_groups']} | "
+            print(f"| {la:g} | {climb:g} | {rule} | {name} | {row['train_groups']} | "
                   f"{row['avoidance_share']:.3f} | {stat['f1'][0]:.3f} ± "
                   f"{stat['f1'][1]:.3f} | {stat['precision'][0]:.3f} | "
                   f"{stat['recall'][0]:.3f} | {stat['accuracy'][0]:.3f} |", flush=True)
+    for la, f1 in bounds.items():
+        print(f"look-ahead {la:g} m: the interpolated reading at the target's bearing "
+              f"< {la:g} m matches the rule's horizontal ray with per-step F1 {f1:.3f}")
     path = args.json or _common.default_json_path("classifier")
     _common.write_json(path, {"environment": env, "dataset": str(ds.path),
                               "dataset_id": ds.id, "groups": ds.num_groups,
                               "config": {"hidden": list(cfg.hidden), "l2": cfg.l2,
-                                         "steps": cfg.steps}, "rows": rows})
+                                         "steps": cfg.steps},
+                              "horizontal_proxy_f1": {str(k): v for k, v in bounds.items()},
+                              "rows": rows})
     print(f"\nwrote {path}")
     return 0
 

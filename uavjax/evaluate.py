@@ -347,7 +347,8 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     ass = r["weighted_ass"]
     print(
-        f"{r['model']} on {r['scene']} ({r['policy']} policy, chunk {r['policy_chunk']}; "
+        f"{r['model']} on {r['scene']} ({r['policy']} policy, chunk {r['policy_chunk']}, "
+        f"{r['policy_actor']} actor; "
         f"checkpoint chunk {r['checkpoint_chunk']}, "
         f"{r['episodes']} episodes, {r['env_steps']} env steps): {r['trials']} trials, "
         f"SR {r['sr']:.2f}, weighted ASS {_fmt(ass, 1)}, mean steps "
