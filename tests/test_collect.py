@@ -124,7 +124,7 @@ def make_run_dir(path, overrides=()):
 
 
 @pytest.mark.slow
-def test_collect_then_expert_labels(tmp_path):
+def test_collect_then_expert_labels(tmp_path, monkeypatch):
     import jax
 
     from uavjax import label
@@ -188,19 +188,18 @@ def test_collect_then_expert_labels(tmp_path):
                                       np.asarray(getattr(built, f)))
     import uavjax.scenes
 
-    real = uavjax.scenes.make_scene_fn
-    uavjax.scenes.make_scene_fn = lambda cfg: (lambda key: real(cfg)(key).replace(
-        box_center=real(cfg)(key).box_center + 1e-4))
-    try:
-        again, _ = collect.dataset_scene(ds)  # no rebuild: the perturbation is unseen
-        np.testing.assert_array_equal(np.asarray(again.box_center),
-                                      np.asarray(scene.box_center))
-        old = ds._replace(meta={k: v for k, v in ds.meta.items()
-                                if k != "scene_file_sha256"})
-        with pytest.raises(ConfigError, match="differs from the one the groups were"):
-            collect.dataset_scene(old)  # a dataset without scene.npz: rebuilt, checked
-    finally:
-        uavjax.scenes.make_scene_fn = real
+    def perturbed(cfg):  # a rebuild that differs in the last bits, as on another platform
+        build = make_scene_fn(cfg)
+        return lambda key: (s := build(key)).replace(box_center=s.box_center + 1e-4)
+
+    monkeypatch.setattr(uavjax.scenes, "make_scene_fn", perturbed)
+    again, _ = collect.dataset_scene(ds)  # no rebuild: the perturbation is unseen
+    np.testing.assert_array_equal(np.asarray(again.box_center),
+                                  np.asarray(scene.box_center))
+    old = ds._replace(meta={k: v for k, v in ds.meta.items() if k != "scene_file_sha256"})
+    with pytest.raises(ConfigError, match="differs from the one the groups were"):
+        collect.dataset_scene(old)  # a dataset without scene.npz: rebuilt, checked
+    monkeypatch.undo()
     blob = bytearray((out / collect.SCENE_FILE).read_bytes())
     blob[len(blob) // 2] ^= 0xFF
     (out / collect.SCENE_FILE).write_bytes(bytes(blob))

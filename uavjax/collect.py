@@ -426,8 +426,6 @@ def _file_sha(path: Path) -> str:
 
 def scene_arrays(scene) -> dict[str, np.ndarray]:
     """A scene's fields as NumPy arrays (the contents of ``scene.npz``)."""
-    import dataclasses
-
     return {f.name: np.asarray(getattr(scene, f.name)) for f in dataclasses.fields(scene)}
 
 
@@ -530,8 +528,6 @@ def dataset_scene(ds: Dataset):
             raise ConfigError(f"{path}: missing ({META_FILE} records it)")
         if _file_sha(path) != ds.meta["scene_file_sha256"]:
             raise ConfigError(f"{path}: does not match {META_FILE} (damaged or replaced)")
-        import dataclasses
-
         try:
             with np.load(path, allow_pickle=False) as z:
                 scene = Scene(**{f.name: jnp.asarray(z[f.name])

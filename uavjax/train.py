@@ -186,8 +186,14 @@ def train(cfg, run_dir: Path, *, resume: bool = False, progress: bool = True,
     # Policy selection (train.select_every): the deterministic policy flies the
     # validation trials (select_seed) every few chunks and at the end; the best one by
     # (SR, −weighted ASS) is kept in best_policy.msgpack and is what the evaluation flies.
+    # With train.select_target the target actor (the actor's Polyak average, a steadier
+    # policy) flies the same trials as a candidate of its own. A candidate's key is
+    # (score, chunk, rank): on a tie the later chunk wins, and in one chunk the online
+    # actor (rank 1) beats the target actor (rank 0).
     run_eval = make_rollout(trainer.env, trainer.act, tc.eval_trials) if primary else None
-    best = None  # (score, chunk) of the saved policy
+    rank = {"online": 1, "target": 0}
+    candidates = ("online", "target") if tc.select_target else ("online",)
+    best = None  # the key of the saved policy
     if tc.select_every and primary and resume:
         like = jax.eval_shape(lambda: ts.agent.actor_params)
         try:
@@ -196,7 +202,8 @@ def train(cfg, run_dir: Path, *, resume: bool = False, progress: bool = True,
             print(f"note: {e}; selecting afresh", file=sys.stderr)
             found = None
         if found is not None and found[1]["chunk"] <= meta["chunk"]:
-            best = (tuple(found[1]["score"]), found[1]["chunk"])
+            best = (tuple(found[1]["score"]), found[1]["chunk"],
+                    rank[found[1].get("actor", "online")])
         elif found is not None:  # saved after the checkpoint: that chunk is run again
             (run_dir / BEST_POLICY).unlink()
 
@@ -204,14 +211,9 @@ def train(cfg, run_dir: Path, *, resume: bool = False, progress: bool = True,
         params = (ts.agent.actor_params if which == "online" else ts.agent.actor_target)
         return distributed.to_host(params) if sharded else params
 
-    # The candidates of each validation: the online actor, and with train.select_target
-    # the target actor (its Polyak average, a steadier policy) flown on the same trials.
-    candidates = ("online", "target") if tc.select_target else ("online",)
-
     def validate(chunk, episodes, actors):
         """Validation metrics of each actor of ``actors`` (``{which: params}``); saves
-        the best one if it beats the best yet (the online actor, then the later, on a
-        tie). Returns ``{which: metrics}``."""
+        one whose key beats the best yet. Returns ``{which: metrics}``."""
         nonlocal best
         out = {}
         for which, params in actors.items():
@@ -219,10 +221,9 @@ def train(cfg, run_dir: Path, *, resume: bool = False, progress: bool = True,
                                    tc.select_seed, run=run_eval)
             ass = m["weighted_ass"]
             score = (m["sr"], -ass if ass is not None else -math.inf)
-            better = (best is None or score > best[0]
-                      or (score == best[0] and which == "online"))
-            if better:
-                best = (score, chunk)
+            key = (score, chunk, rank[which])
+            if best is None or key > best:
+                best = key
                 save_policy(run_dir, params, {
                     "chunk": chunk, "actor": which, "episodes": episodes,
                     "env_steps": int(ts.env_steps), "score": list(score),
@@ -347,9 +348,8 @@ def train(cfg, run_dir: Path, *, resume: bool = False, progress: bool = True,
         wall = time.perf_counter() - wall0
         # The evaluation runs in process 0 on one device, from a host copy (gathered by
         # every process: with several it is a collective).
-        actor_params = host_actor()
-        final_actors = {w: (actor_params if w == "online" else host_actor(w))
-                        for w in candidates}
+        final_actors = {w: host_actor(w) for w in candidates}
+        actor_params = final_actors["online"]
         if params_digest is not None:
             digest = distributed.local_digest(
                 (ts.agent.actor_params, ts.agent.critic_params))
