@@ -19,6 +19,13 @@ networks) is timed for reference, and for U > 0 the cost of one update inside th
 is derived as (t(U) − t(0)) / (U·C), in wall time and in this process's CPU time (the
 latter is steadier on a shared machine).
 
+Also timed: one validation of policy selection, as the training loop runs it
+(``evaluation.evaluate_policy`` over ``train.eval_trials`` trials with the compiled
+rollout, host summary included). The rollout always runs ``max_steps`` steps, so an
+untrained actor costs what a trained one does. A run validates every
+``train.select_every`` chunks and at the end, one such call per candidate actor (two
+with ``train.select_target``).
+
     python benchmarks/bench_train.py --quick
     python benchmarks/bench_train.py --envs 1,64,1024 --updates 0,1,8
 """
@@ -82,6 +89,27 @@ def reference_update(cfg, obs_size: int, action_size: int, repeats: int) -> dict
         "times": timing,
         "calls_per_repeat": reps,
     }
+
+
+def reference_validation(cfg, env, repeats: int) -> dict:
+    """One validation of policy selection: ``evaluate_policy`` as ``uavjax.train``
+    calls it, on a freshly initialised actor."""
+    from uavjax.evaluation import evaluate_policy, make_rollout
+
+    agent = make_agent(cfg.agent, env.obs_size, env.action_size)
+    params = jax.jit(agent.init)(jax.random.key(0)).actor_params
+    trials, seed = cfg.train.eval_trials, cfg.train.select_seed
+    run = make_rollout(env, agent.act, trials)
+    t0 = time.perf_counter()
+    evaluate_policy(env, agent.act, params, trials, seed, run=run)  # compiles
+    first_s = time.perf_counter() - t0
+    def call(p):  # the metrics come back to the host: the call has finished
+        evaluate_policy(env, agent.act, p, trials, seed, run=run)
+        return p
+
+    timing, _ = common.time_calls(call, params, warmup=0, repeats=repeats)
+    return {"trials": trials, "max_steps": env.config.max_steps,
+            "validation_s": timing.wall, "first_call_s": first_s, "times": timing}
 
 
 def train_config(args, n: int, u: int, chunk_iters: int):
@@ -254,6 +282,13 @@ def main(argv=None) -> int:
         f"{common.fmt_rate(ref['samples_per_s'])} samples/s), compile "
         f"{ref['compile_s']:.1f} s"
     )
+    val = reference_validation(base, env, args.repeats)
+    print(
+        f"# reference: one validation ({val['trials']} trials x {val['max_steps']} "
+        f"steps, the rollout and its summary): {val['validation_s']:.2f} s (first call, "
+        f"with the compile: {val['first_call_s']:.1f} s); with train.select_target, "
+        f"two per validation point"
+    )
     c = args.chunk_iters
     print(
         f"# {args.scene}/{args.obs}, {args.algo}, warmup_steps=0, C={c} iterations per "
@@ -325,6 +360,7 @@ def main(argv=None) -> int:
         "obs": args.obs,
         "algo": args.algo,
         "reference_update": ref,
+        "reference_validation": val,
         "rows": rows,
         "skipped": skipped,
     }
