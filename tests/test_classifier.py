@@ -111,8 +111,38 @@ def test_run_config_resolves_the_classifier_path(tmp_path, monkeypatch):
     cfg = run_config(avoidance="classifier:c")
     assert cfg.avoidance == f"classifier:{(tmp_path / 'c').resolve()}"
     assert cfg.env.avoidance.source == "classifier"
+    # A record without feature names (older) reads no bearing range: the env follows.
+    assert not cfg.env.avoidance.bearing_reading
     with pytest.raises(ConfigError, match="is not a saved classifier"):
         run_config(avoidance="classifier:nothing-here")
+
+
+def test_env_keeps_the_inputs_the_classifier_was_trained_on(tmp_path):
+    """A classifier whose feature names end with the bearing range gets an env that
+    keeps it (21 values a step); one without, an env without it; a mismatch built by
+    hand is a one-line error that names the setting."""
+    from uavjax.collect import feature_names
+    from uavjax.env import build_env, env_config
+    from uavjax.training import run_config
+
+    for bearing in (True, False):
+        cfg_env = env_config("urban", {"avoidance": {"bearing_reading": bearing}})
+        f = 20 + int(bearing)
+        x, y, episode = separable(n=80, f=f)
+        params, _ = clf.train_classifier(x, y, episode, FAST)
+        path = clf.save_classifier(tmp_path / f"c{f}", params, FAST, {
+            "history": 5, "feature_size": f, "feature_names": feature_names(cfg_env, 20)})
+        loaded = clf.load_classifier(path)
+        assert loaded.reads_bearing == bearing
+        cfg = run_config(avoidance=f"classifier:{path}")
+        assert cfg.env.avoidance.bearing_reading == bearing
+        env = build_env(cfg.env, classifier=loaded)
+        loaded.check_env(env)
+        assert env.history_size == f and env.obs_size == 21
+        other = env_config("urban", {"avoidance": {"source": "classifier",
+                                                   "bearing_reading": not bearing}})
+        with pytest.raises(ConfigError, match=f"bearing_reading={str(bearing).lower()}"):
+            loaded.check_env(build_env(other, classifier=loaded))
 
 
 def test_active_learner_reuses_one_compiled_fit():

@@ -90,9 +90,13 @@ def test_run_dir_errors(tmp_path):
 def test_feature_names():
     from uavjax.env import env_config
 
-    names = collect.feature_names(env_config("urban", {"obs_target_height": True}), 21)
-    assert len(names) == 21 and names[0] == "d1" and names[-1] == "dz_ratio"
-    assert len(collect.feature_names(env_config("urban", {"obs": "depth"}), 49)) == 49
+    cfg = env_config("urban", {"obs_target_height": True})
+    names = collect.feature_names(cfg, 21)
+    assert len(names) == 22 and names[0] == "d1" and names[-2:] == ["dz_ratio",
+                                                                    "bearing_range"]
+    off = env_config("urban", {"avoidance": {"bearing_reading": False}})
+    assert collect.feature_names(off, 20)[-1] == "yaw_error"
+    assert len(collect.feature_names(env_config("urban", {"obs": "depth"}), 49)) == 50
 
 
 TINY_RUN = ["train.chunk_iters=10", "train.warmup_steps=80", "train.eval_trials=4",

@@ -80,6 +80,31 @@ def test_flag_appended_and_depth_mode():
     assert jax.jit(enc.reset)(jax.random.key(0)).obs.shape == (50,)
 
 
+def test_classifier_history_ends_with_the_bearing_reading(open_env):
+    """SimState.history holds the observation's features, then the range towards the
+    target / range: a wall 12 m away along the bearing reads 12 / 30, whatever the
+    heading; the observation stays SPEC §4's 20 values."""
+    env, state, step = open_env
+    assert env.history_size == env.feature_size + 1 == 21
+    wall = 12.0 / np.sqrt(2.0)  # a box whose corner lies ≈ 12 m along the bearing
+    scene = scene_from_arrays([(wall + 0.6 + 40.0, wall + 0.6 + 40.0, 30.0)],
+                              [(40.0, 40.0, 30.0)], num_boxes=2)
+    s = placed(env, state, (0.0, 0.0, 20.0), (100.0, 100.0, 20.0), vel=(0.0, -1.0, 0.0),
+               scene=scene)
+    nxt = step(s, jnp.zeros(3))  # -1 m/s along y, heading −y: the target is 135° left
+    p = np.asarray(nxt.info["position"])
+    to = np.asarray(nxt.sim.target) - p
+    b = to[:2] / np.linalg.norm(to[:2])
+    # The ray from p along b meets the box's faces x = wall + 0.6 and y = wall + 0.6.
+    want = max((wall + 0.6 - p[0]) / b[0], (wall + 0.6 - p[1]) / b[1])
+    h = np.asarray(nxt.sim.history)
+    assert h.shape == (5, 21) and nxt.obs.shape == (20,)
+    np.testing.assert_allclose(h[-1, :20], np.asarray(nxt.obs), atol=1e-6)
+    assert h[-1, 20] == pytest.approx(want / 30.0, abs=1e-4)
+    off = make_env("urban", avoidance={"bearing_reading": False})
+    assert off.history_size == off.feature_size == 20
+
+
 def test_determinism_and_no_recompilation(jitted):
     reset, step = jitted
     acts = jax.random.uniform(jax.random.key(5), (10, 3), minval=-1, maxval=1)

@@ -219,6 +219,34 @@ def test_range_readings_wall_closed_form():
     assert r[11] == pytest.approx(7.0, abs=1e-5) and r[5] == CFG.range
 
 
+bearing = jax.jit(sensors.bearing_reading, static_argnames="cfg")
+
+
+@pytest.mark.parametrize("target_deg", [0.0, 17.0, 45.0, 100.0])
+def test_bearing_reading_closed_form(target_deg):
+    """A wall x = 10 m: the ray towards a target at bearing β reads 10 / cos β (m),
+    whatever the heading; clear (the range) when the wall is beyond the target, the
+    ray points away, or the wall is out of range."""
+    pos = np.array([0.0, 0.0, 20.0], np.float32)
+    scene = make_scene([[10.5, 0.0, 50.0]], [[0.5, 100.0, 50.0]])
+    b = math.radians(target_deg)
+    far = pos + 300.0 * np.array([math.cos(b), math.sin(b), 0.3], np.float32)
+    got = float(bearing(scene, pos, heading(-60.0), far, CFG))
+    want = 10.0 / math.cos(b) if abs(target_deg) < 90 else CFG.range
+    assert got == pytest.approx(min(want, CFG.range), abs=1e-4)
+    near = pos + 0.9 * min(want, 40.0) * np.array([math.cos(b), math.sin(b), 0.0],
+                                                  np.float32)
+    assert float(bearing(scene, pos, heading(0.0), near, CFG)) == CFG.range
+
+
+def test_bearing_reading_target_overhead_looks_along_heading():
+    pos = np.array([0.0, 0.0, 20.0], np.float32)
+    scene = make_scene([[0.0, 6.5, 50.0]], [[100.0, 0.5, 50.0]])  # wall y = 6 m
+    above = pos + np.array([0.0, 0.0, 50.0], np.float32)
+    assert float(bearing(scene, pos, heading(90.0), above, CFG)) == CFG.range  # no dist
+    assert np.isfinite(float(bearing(scene, pos, heading(90.0), pos, CFG)))
+
+
 def test_noise_and_dropout_statistics():
     scene = make_scene([[10.5, 0.0, 50.0]], [[0.5, 100.0, 50.0]])
     pos = np.array([0.0, 0.0, 10.0], np.float32)

@@ -13,7 +13,16 @@
 * **Expert rule** (paper fig. 4): with the true scene, the UAV is avoiding when an
   obstacle blocks the straight horizontal path towards the target within
   ``expert_lookahead`` and is too tall to clear by a climb of ``expert_climb`` metres:
-  a second ray, ``expert_climb`` higher, is blocked too.
+  a second ray, ``expert_climb`` higher, is blocked too. The default look-ahead, 25 m,
+  is urban's ``beta_sec`` (SPEC §6: a reading beyond it is "free") and lies within the
+  sensors' 30 m, so the rule judges only what the UAV can sense.
+* **Classifier inputs**: the env keeps the last ``history`` feature vectors
+  (``SimState.history``): the observation's features, then (``bearing_reading``, on by
+  default, beyond SPEC §9) the range along the target's bearing divided by the sensor
+  range. The 7 horizontal sensors are 30° apart and the target is often between them,
+  so without that reading the classifier cannot tell whether the way to the target is
+  blocked (``benchmarks/README.md``, "What the classifier reads"). The policy never
+  sees it: the observation is SPEC §4's.
 """
 
 from __future__ import annotations
@@ -44,8 +53,11 @@ class AvoidanceConfig:
     latch: bool = bounded(True, doc="keep f until no obstacle is near (paper §3.3)")
     history: int = bounded(5, 1, 64, doc="feature vectors the classifier sees")
     threshold: float = bounded(0.5, 0.0, 1.0, doc="P(avoidance) threshold")
-    expert_lookahead: float = bounded(40.0, 0.0, lo_open=True, doc="(m)")
+    expert_lookahead: float = bounded(25.0, 0.0, lo_open=True, doc="(m)")
     expert_climb: float = bounded(5.0, 0.0, doc="a climb this small clears it (m)")
+    bearing_reading: bool = bounded(
+        True, doc="the classifier's feature vectors end with the range along the "
+        "target's bearing (uavjax.sensors.bearing_reading)")
 
 
 def signed_angle_deg(heading: jax.Array, vec: jax.Array) -> jax.Array:

@@ -331,12 +331,18 @@ class LoadedClassifier:
 
     def check_env(self, env: Any) -> None:
         """Raises ConfigError unless ``env`` keeps the history this classifier reads."""
-        h, f = env.config.avoidance.history, env.feature_size
+        h, f = env.config.avoidance.history, env.history_size
         if (h, f) != (self.history, self.feature_size):
             raise ConfigError(
                 f"avoidance: classifier {self.path} takes {self.history} feature vectors "
                 f"of {self.feature_size} values, the env keeps {h} of {f} (collect the "
-                "groups from a baseline with the same observation settings)")
+                "groups from a baseline with the same observation settings and "
+                f"env.avoidance.bearing_reading={str(self.reads_bearing).lower()})")
+
+    @property
+    def reads_bearing(self) -> bool:
+        """Whether the last input is the range along the target's bearing."""
+        return reads_bearing(self.info)
 
 
 def load_classifier(path: str | Path) -> LoadedClassifier:
@@ -398,6 +404,15 @@ def parse_avoidance(spec: str) -> Path | None:
     path = Path(spec.split(":", 1)[1]).expanduser().resolve()
     classifier_info(path)
     return path
+
+
+def reads_bearing(info: Mapping[str, Any]) -> bool:
+    """Whether a classifier record's inputs end with the range along the target's
+    bearing (``avoidance.bearing_reading``); False for records without feature names."""
+    from uavjax.collect import BEARING_FEATURE  # noqa: PLC0415
+
+    names = info.get("feature_names") or []
+    return bool(names) and names[-1] == BEARING_FEATURE
 
 
 def classifier_for_run(run_cfg: Any) -> LoadedClassifier | None:

@@ -21,7 +21,9 @@ How groups are drawn:
 
 A dataset is a directory (written to a temporary sibling, then renamed into place):
 
-* ``groups.npz``: ``features [G, 5, F]`` (float32, the classifier's input),
+* ``groups.npz``: ``features [G, 5, F]`` (float32, the classifier's input: the
+  observation's features, then the range along the target's bearing with
+  ``avoidance.bearing_reading``, as ``feature_names`` in ``meta.json`` says),
   ``positions``, ``headings``, ``velocities`` ``[G, 5, 3]``, ``targets [G, 3]``,
   ``ranges [G, 5, 12]`` (m), ``depth [G, 5, H, W]`` (uint8, 255 = nothing within
   ``depth_max``; absent with ``--no-depth``), ``trail [G, K, 3]`` (the positions before
@@ -402,15 +404,22 @@ def group_arrays(records, t, n, near, env, ccfg: CollectConfig, history: int,
     return out
 
 
+#: Name of the classifier's last input when ``avoidance.bearing_reading`` is on.
+BEARING_FEATURE = "bearing_range"
+
+
 def feature_names(env_cfg: Any, feature_size: int) -> list[str]:
-    """Names of the feature vector's entries (SPEC §4), e.g. ``d1 … d12``, ``heading_x``."""
+    """Names of the classifier feature vector's entries: the observation's (SPEC §4),
+    e.g. ``d1 … d12``, ``heading_x``, then ``bearing_range`` with
+    ``avoidance.bearing_reading``. ``feature_size``: the observation's features."""
     phi = ["heading_x", "heading_y", "heading_z", "vel_x", "vel_y", "vel_z"]
     zeta = ["distance_ratio", "yaw_error"] + (["dz_ratio"] if env_cfg.obs_target_height
                                               else [])
+    tail = [BEARING_FEATURE] if env_cfg.avoidance.bearing_reading else []
     if env_cfg.obs == "depth":
         code = feature_size - 1 - len(phi) - len(zeta)
-        return ["d1", *[f"c{i + 1}" for i in range(code)], *phi, *zeta]
-    return [*[f"d{i + 1}" for i in range(12)], *phi, *zeta]
+        return ["d1", *[f"c{i + 1}" for i in range(code)], *phi, *zeta, *tail]
+    return [*[f"d{i + 1}" for i in range(12)], *phi, *zeta, *tail]
 
 
 # --------------------------------------------------------------------------- files
@@ -606,7 +615,7 @@ def collect(run_dir: str | Path, out: str | Path | None = None,
         "groups": len(t),
         "near_groups": int(near.sum()),
         "history": history,
-        "feature_size": env.feature_size,
+        "feature_size": env.history_size,
         "feature_names": feature_names(cfg.env, env.feature_size),
         "env_steps_flown": int(records["steps"].size - records["steps"].shape[1]),
         "collect": config_lib.to_dict(ccfg),

@@ -127,7 +127,7 @@ class SimState:
     flag: jax.Array  # [] bool, avoidance flag f
     sec_target: jax.Array  # [3] secondary target
     sec_exists: jax.Array  # [] bool
-    history: jax.Array  # [history, F] last feature vectors, newest last
+    history: jax.Array  # [history, history_size] classifier feature vectors, newest last
     episode_return: jax.Array  # [] sum of rewards this episode
     key: jax.Array  # PRNG key for sensor noise and the next reset
     scene: Scene | None  # the episode's scene when ``random_scene``; else None
@@ -162,7 +162,8 @@ class Env(NamedTuple):
 
     config: EnvConfig
     obs_size: int
-    feature_size: int
+    feature_size: int  # the observation's features (obs_size less the flag)
+    history_size: int  # values in each classifier feature vector (SimState.history)
     action_size: int
     reset: Callable[[jax.Array], State]
     step: Callable[[State, jax.Array], State]
@@ -244,6 +245,7 @@ def build_env(cfg: EnvConfig, *, classifier: Classifier | None = None,
     feature_size += int(cfg.obs_target_height)
     use_flag = ac.source != "none"
     obs_size = feature_size + int(use_flag)
+    history_size = feature_size + int(ac.bearing_reading)
     v_scale = jnp.array([dc.v_max_horizontal, dc.v_max_horizontal, dc.v_max_vertical])
 
     def scene_of(sim: SimState) -> Scene:
@@ -305,7 +307,8 @@ def build_env(cfg: EnvConfig, *, classifier: Classifier | None = None,
 
     def sense(scene: Scene, local: Scene, local_overflow, pos, heading, vel, target,
               init_distance, key):
-        """Features ``[F]``, range readings ``[12]`` (m), raster, overflow flag.
+        """Features ``[F]``, the classifier's feature vector ``[history_size]``, range
+        readings ``[12]`` (m), raster, overflow flag, distance and yaw to the target.
 
         ``local`` (from ``local_scene`` at ``pos``) serves the range sensors; the depth
         camera, with its longer range, runs its own broad phase on ``scene``.
@@ -332,7 +335,13 @@ def build_env(cfg: EnvConfig, *, classifier: Classifier | None = None,
             feats = jnp.concatenate([readings / sc.range, phi, zeta])
         feats = jnp.nan_to_num(feats.astype(jnp.float32), nan=0.0, posinf=1.0,
                                neginf=-1.0)
-        return feats, readings, raster, overflow, dist, yaw
+        clf_feats = feats
+        if ac.bearing_reading:  # its own key, so the sensors' noise is unchanged
+            bearing = sensors_lib.bearing_reading(local, pos, heading, target, sc,
+                                                  jax.random.fold_in(k_range, 1))
+            clf_feats = jnp.concatenate([feats, jnp.nan_to_num(
+                bearing / sc.range, nan=1.0, posinf=1.0, neginf=0.0)[None]])
+        return feats, clf_feats, readings, raster, overflow, dist, yaw
 
     def verdict(scene, pos, target, history):
         if ac.source == "expert":
@@ -365,10 +374,10 @@ def build_env(cfg: EnvConfig, *, classifier: Classifier | None = None,
         init_distance = jnp.linalg.norm(target - start)
         d = dyn.init(start, jnp.zeros(3))
         local, local_over, _ = local_scene(scene, start, shared=not cfg.random_scene)
-        feats, readings, raster, _, _, _ = sense(scene, local, local_over, start,
-                                                 d.heading, jnp.zeros(3), target,
-                                                 init_distance, k_sense)
-        history = jnp.broadcast_to(feats, (ac.history, feature_size))
+        feats, clf_feats, readings, raster, _, _, _ = sense(
+            scene, local, local_over, start, d.heading, jnp.zeros(3), target,
+            init_distance, k_sense)
+        history = jnp.broadcast_to(clf_feats, (ac.history, history_size))
         says = verdict(scene, start, target, history)
         flag = update_flag(jnp.zeros((), bool), says, readings[sensors_lib.HORIZONTAL],
                            ac)
@@ -403,11 +412,11 @@ def build_env(cfg: EnvConfig, *, classifier: Classifier | None = None,
                                                                   1e-9), 0.0, 1.0)
         arrived = jnp.linalg.norm(p0 + t * seg - sim.target) < cfg.arrival_radius
         vel = velocity(d)
-        feats, readings, raster, overflow, dist, yaw = sense(
+        feats, clf_feats, readings, raster, overflow, dist, yaw = sense(
             scene, local, local_over, p1, d.heading, vel, sim.target, sim.init_distance,
             k_sense)
         overflow = overflow | collide_over
-        history = jnp.concatenate([sim.history[1:], feats[None]])
+        history = jnp.concatenate([sim.history[1:], clf_feats[None]])
         horizontal = readings[sensors_lib.HORIZONTAL]
         says = verdict(scene, p1, sim.target, history)
         flag = update_flag(sim.flag, says, horizontal, ac)
@@ -446,5 +455,6 @@ def build_env(cfg: EnvConfig, *, classifier: Classifier | None = None,
                      info=info_of(new_sim, raster, readings))
 
     return Env(config=cfg, obs_size=obs_size, feature_size=feature_size,
+               history_size=history_size,
                action_size=ACTION_SIZE, reset=reset, step=step, scene=shared_scene,
                scene_fn=scene_fn, grid=grid)

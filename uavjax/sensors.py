@@ -202,6 +202,32 @@ def range_readings(
     return _corrupt(dist, cfg.range, cfg, key), overflow
 
 
+def bearing_reading(
+    scene: Scene,
+    position: jax.Array,
+    heading: jax.Array,
+    target: jax.Array,
+    cfg: SensorConfig,
+    key: jax.Array | None = None,
+) -> jax.Array:
+    """The range along the target's bearing ``[]`` (m): what blocks the way to the target.
+
+    A horizontal ray from ``position`` towards the target's horizontal bearing (along
+    ``heading [3]`` when the target is straight above or below), up to ``cfg.range``. An
+    obstacle no nearer than the target's horizontal distance does not block the way, so
+    the reading is then ``cfg.range`` (clear), as it is when nothing is within range.
+    Noise and dropouts as for the range sensors. Not one of SPEC §3's sensors: the
+    avoidance classifier reads it (``AvoidanceConfig.bearing_reading``).
+    """
+    delta = (target - position).at[2].set(0.0)
+    dist = jnp.linalg.norm(delta)
+    safe = dist > 1e-3
+    direction = jnp.where(safe, delta / jnp.where(safe, dist, 1.0), heading)
+    hit = raycast.cast_rays(scene, position, direction[None], cfg.range)[0]
+    reading = jnp.where(safe & (hit < dist), hit, cfg.range)
+    return _corrupt(reading[None], cfg.range, cfg, key)[0]
+
+
 def depth_raster_with_overflow(
     scene: Scene,
     position: jax.Array,

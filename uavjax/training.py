@@ -135,11 +135,15 @@ def run_config(*, scene: str = "urban", algo: str = "td3", obs: str | None = Non
         raise ConfigError(f"avoidance: {avoidance!r} is not none, expert or "
                           "classifier:PATH")
     source = "classifier" if avoidance.startswith("classifier") else avoidance
+    section: dict[str, Any] = {"source": source}
     if source == "classifier":  # an absolute path, so resume and evaluate find it
-        from uavjax.classifier import parse_avoidance  # noqa: PLC0415
+        from uavjax.classifier import classifier_info, parse_avoidance, reads_bearing  # noqa: PLC0415
 
-        avoidance = f"classifier:{parse_avoidance(avoidance)}"
-    data["env"] = config_lib.merge(data["env"], {"avoidance": {"source": source}})
+        path = parse_avoidance(avoidance)
+        avoidance = f"classifier:{path}"
+        # The env keeps the feature vectors this classifier was trained on.
+        section["bearing_reading"] = reads_bearing(classifier_info(path))
+    data["env"] = config_lib.merge(data["env"], {"avoidance": section})
     from uavjax.env import env_config  # noqa: PLC0415 (env imports are heavy)
 
     try:
