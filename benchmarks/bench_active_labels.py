@@ -2,8 +2,9 @@
 
 ``python benchmarks/bench_active_labels.py DATASET`` simulates a person labelling the
 groups of a dataset one batch at a time, with the expert rule as the oracle
-(``--rule any --lookahead 40 --climb 5``: ``python -m uavjax.label --expert``'s
-defaults), in two orders:
+(``--rule any`` and, unless ``--lookahead`` / ``--climb`` say otherwise, the source
+run's ``expert_lookahead`` and ``expert_climb``, as ``python -m uavjax.label --expert``
+uses them: 25 m and 5 m for runs trained since 782e4b6, 40 m before), in two orders:
 
 * **random**: the dataset's own order (``python -m uavjax.label`` without ``--active``);
 * **active**: after a random seed set of ``--start`` labels, the ``--batch`` unlabelled

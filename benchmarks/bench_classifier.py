@@ -10,12 +10,15 @@ rows (a learning curve). JSON to ``benchmarks/results/classifier_<device>.json``
 
 ``--inputs`` compares what the classifier reads (the question is how much of the rule's
 information the features carry): ``recorded`` (the dataset's feature vectors, as
-``python -m uavjax.classifier`` trains on), ``sensors`` (all 12 range readings and φ, ζ,
-whatever the observation mode), ``sensors+bearing`` (also the horizontal reading
-interpolated at the target's bearing and the nearest within 30° of it, engineered for
-the rule). Each rule also prints a bound that needs no learning: per step, how well
-"the interpolated reading at the target's bearing < look-ahead" matches the rule's
-horizontal half (its ray at the UAV's height only).
+``python -m uavjax.classifier`` trains on: with ``avoidance.bearing_reading``, the
+default, they end with the range along the target's bearing), ``observation`` (the
+same without that range: the policy's observation, the paper's inputs), ``sensors``
+(all 12 range readings and φ, ζ, whatever the observation mode), ``sensors+bearing``
+(also the horizontal reading interpolated at the target's bearing and the nearest within
+30° of it, engineered for the rule). Each rule also prints bounds that need no learning:
+per step, how well "the reading at the target's bearing < look-ahead" matches the rule's
+horizontal half (its ray at the UAV's height only), for the reading interpolated
+between the sensors and, where the dataset has it, the recorded bearing range.
 """
 
 from __future__ import annotations
@@ -31,6 +34,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common  # noqa: E402
 
+from uavjax.collect import BEARING_FEATURE  # noqa: E402
+
 
 def parse_rules(text: str) -> list[tuple[float, float, str]]:
     out = []
@@ -40,7 +45,7 @@ def parse_rules(text: str) -> list[tuple[float, float, str]]:
     return out
 
 
-INPUTS = ("recorded", "sensors", "sensors+bearing")
+INPUTS = ("recorded", "observation", "sensors", "sensors+bearing")
 
 
 def bearing_readings(ds) -> np.ndarray:
@@ -67,7 +72,10 @@ def input_features(ds, name: str) -> np.ndarray:
     if name == "recorded":
         return x
     names = ds.meta["feature_names"]
-    tail = x[..., names.index("heading_x"):]  # φ and ζ
+    end = len(names) - int(names[-1] == BEARING_FEATURE)
+    if name == "observation":
+        return x[..., :end]
+    tail = x[..., names.index("heading_x"):end]  # φ and ζ
     rng = float(ds.meta["range"])
     out = [ds.arrays["ranges"].astype(np.float32) / rng, tail]
     if name == "sensors+bearing":
@@ -75,15 +83,23 @@ def input_features(ds, name: str) -> np.ndarray:
     return np.concatenate(out, axis=-1)
 
 
-def proxy_f1(ds, lookahead: float) -> float:
-    """Per-step F1 of "interpolated reading at the target's bearing < lookahead" against
-    the rule's horizontal half at that look-ahead (no climb ray, no learning)."""
+def proxy_f1(ds, lookahead: float) -> dict[str, float]:
+    """Per-step F1 of "reading at the target's bearing < lookahead" against the rule's
+    horizontal half at that look-ahead (no climb ray, no learning): ``interpolated``
+    between the sensors, and ``recorded`` (the dataset's bearing range, if it has it)."""
     from uavjax.label import ExpertRule, expert_verdicts
 
     truth = expert_verdicts(ds, ExpertRule("any", lookahead, 0.0))
-    pred = bearing_readings(ds)[..., 0] < lookahead
-    tp, fp, fn = (pred & truth).sum(), (pred & ~truth).sum(), (~pred & truth).sum()
-    return float(2 * tp / max(2 * tp + fp + fn, 1))
+    preds = {"interpolated": bearing_readings(ds)[..., 0] < lookahead}
+    names = ds.meta["feature_names"]
+    if names[-1] == BEARING_FEATURE:
+        preds["recorded"] = ds.arrays["features"][..., -1] * float(ds.meta["range"]) \
+            < lookahead
+    out = {}
+    for name, pred in preds.items():
+        tp, fp, fn = (pred & truth).sum(), (pred & ~truth).sum(), (~pred & truth).sum()
+        out[name] = float(2 * tp / max(2 * tp + fp + fn, 1))
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -126,7 +142,7 @@ def main(argv: list[str] | None = None) -> int:
     for la, climb, rule in parse_rules(args.rules):
         v = expert_verdicts(ds, ExpertRule(rule, la, climb))
         y = (v.any(axis=1) if rule == "any" else v[:, -1]).astype(np.int8)
-        if la not in bounds and "sensors+bearing" in inputs:
+        if la not in bounds:
             bounds[la] = proxy_f1(ds, la)
         for (name, x), size in itertools.product(xs.items(), sizes):
             runs = []
@@ -154,8 +170,9 @@ def main(argv: list[str] | None = None) -> int:
                   f"{stat['f1'][1]:.3f} | {stat['precision'][0]:.3f} | "
                   f"{stat['recall'][0]:.3f} | {stat['accuracy'][0]:.3f} |", flush=True)
     for la, f1 in bounds.items():
-        print(f"look-ahead {la:g} m: the interpolated reading at the target's bearing "
-              f"< {la:g} m matches the rule's horizontal ray with per-step F1 {f1:.3f}")
+        said = ", ".join(f"{k} {v:.3f}" for k, v in f1.items())
+        print(f"look-ahead {la:g} m: the reading at the target's bearing < {la:g} m "
+              f"matches the rule's horizontal ray with per-step F1 {said}")
     path = args.json or _common.default_json_path("classifier")
     _common.write_json(path, {"environment": env, "dataset": str(ds.path),
                               "dataset_id": ds.id, "groups": ds.num_groups,

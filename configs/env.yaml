@@ -54,5 +54,6 @@ avoidance:
   latch: true
   history: 5              # feature vectors the classifier sees
   threshold: 0.5          # P(avoidance) threshold
-  expert_lookahead: 40.0  # expert rule: blocked within this distance ahead (m)
+  expert_lookahead: 25.0  # expert rule: blocked within this distance ahead (m; ≤ sensor range)
   expert_climb: 5.0       # ... and still blocked this much higher (m)
+  bearing_reading: true   # classifier inputs end with the range along the target's bearing

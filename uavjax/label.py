@@ -16,7 +16,8 @@ Two labellers write the same file (SPEC §9):
   time), with the source run's ``expert_lookahead`` and ``expert_climb`` unless
   ``--lookahead`` / ``--climb`` say otherwise. ``any`` is the default because the
   classifier learns it better from the same features (held-out F1 0.80 against 0.74
-  at the default 40 m look-ahead, 0.86 against 0.79 at 25 m; benchmarks/README).
+  at a 40 m look-ahead, 0.86 against 0.79 at 25 m, from the observation alone;
+  benchmarks/README). New runs look 25 m ahead (``expert_lookahead``).
 
 The label file (default ``DATASET/labels.jsonl``, ``DATASET/labels_expert.jsonl`` for the
 expert) is append-only JSON lines: a header naming the dataset's id, then one line per
