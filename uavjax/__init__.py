@@ -7,7 +7,8 @@ The public API: pure, jittable functions and pytrees (shapes in each docstring).
   its grid for fixed scenes (:class:`SpatialGrid`, :func:`build_grid`,
   :func:`nearby_in_grid`).
 * geometry: :func:`cast_rays`, :func:`swept_sphere`; sensors: :func:`range_readings`,
-  :func:`depth_raster`, :func:`sensor_directions`, :func:`camera_directions`.
+  :func:`depth_raster`, :func:`sensor_directions`, :func:`camera_directions`, and the
+  avoidance classifier's :func:`bearing_reading`.
 * dynamics: :func:`make_dynamics`, :func:`command_update`.
 * env: :func:`make_env`, :func:`batch_env`; rewards in :mod:`uavjax.rewards`, the
   avoidance state in :mod:`uavjax.avoidance`.
@@ -41,6 +42,7 @@ from uavjax.scenes import (
 )
 from uavjax.sensors import (
     SensorConfig,
+    bearing_reading,
     camera_directions,
     depth_raster,
     range_readings,
@@ -55,7 +57,8 @@ __all__ = [
     "PRESETS", "AgentConfig", "AgentState", "ConfigError", "DynamicsConfig", "EnvConfig",
     "RewardConfig", "RunConfig", "Scene", "SceneConfig", "SensorConfig", "SpatialGrid",
     "State", "build_grid", "nearby_in_grid",
-    "Transition", "agent_config", "batch_env", "build_env", "camera_directions",
+    "Transition", "agent_config", "batch_env", "bearing_reading", "build_env",
+    "camera_directions",
     "cast_rays", "cast_rays_with_overflow", "command_update", "depth_raster",
     "env_config", "evaluate_policy", "make_agent", "make_dynamics", "make_env",
     "make_scene", "make_scene_fn", "make_trainer", "nearby", "point_clearance",
