@@ -145,6 +145,18 @@ def test_env_keeps_the_inputs_the_classifier_was_trained_on(tmp_path):
             loaded.check_env(build_env(other, classifier=loaded))
 
 
+def test_a_saved_h_run_from_before_the_bearing_range_keeps_its_inputs():
+    """A -H run's config saved before ``bearing_reading`` existed (no such key) loads
+    with it off, the inputs its classifier had; a baseline's gets the default."""
+    from uavjax.training import config_to_yaml_dict, run_config, run_config_from_dict
+
+    saved = config_to_yaml_dict(run_config())
+    del saved["env"]["avoidance"]["bearing_reading"]
+    assert run_config_from_dict(saved).env.avoidance.bearing_reading
+    old_h = {**saved, "avoidance": "classifier:/somewhere/classifier"}
+    assert not run_config_from_dict(old_h).env.avoidance.bearing_reading
+
+
 def test_active_learner_reuses_one_compiled_fit():
     x, y, _ = separable(n=200)
     learner = clf.ActiveLearner(x, FAST)

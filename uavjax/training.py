@@ -399,5 +399,14 @@ def config_to_yaml_dict(cfg: RunConfig) -> dict[str, Any]:
 
 
 def run_config_from_dict(data: Mapping[str, Any]) -> RunConfig:
-    """Inverse of :func:`config_to_yaml_dict` (validated)."""
+    """Inverse of :func:`config_to_yaml_dict` (validated).
+
+    A -H run saved before ``env.avoidance.bearing_reading`` existed keeps the feature
+    vectors its classifier was trained on: without the bearing range.
+    """
+    avoid = data.get("env", {}).get("avoidance", {})
+    if (str(data.get("avoidance", "")).startswith("classifier")
+            and isinstance(avoid, Mapping) and "bearing_reading" not in avoid):
+        data = config_lib.merge(dict(data), {"env": {"avoidance": {
+            "bearing_reading": False}}})
     return config_lib.from_dict(RunConfig, data)
