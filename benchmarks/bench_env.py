@@ -52,6 +52,7 @@ from uavjax import env as env_lib  # noqa: E402
 from uavjax import sensors as sensors_lib  # noqa: E402
 from uavjax.avoidance import expert_says_avoid  # noqa: E402
 from uavjax.collision import swept_sphere  # noqa: E402
+from uavjax.config import apply_overrides  # noqa: E402
 from uavjax.dynamics import bare_step, make_dynamics, position  # noqa: E402
 from uavjax.env import make_env  # noqa: E402
 from uavjax.scenes import head, nearby, nearby_in_grid, sample_target  # noqa: E402
@@ -549,6 +550,15 @@ def parse_args(argv=None) -> argparse.Namespace:
         help="breakdown: time the pieces alone only, not the stubbed-out steps",
     )
     p.add_argument(
+        "--set",
+        dest="env_set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="env config override for the timed envs, e.g. "
+        "avoidance.bearing_reading=false (repeatable; recorded in each row)",
+    )
+    p.add_argument(
         "--json",
         default=None,
         help="output (default benchmarks/results/env_<device>.json); rows "
@@ -614,7 +624,8 @@ def main(argv=None) -> int:
     print(header)
     for dyn_name in args.dynamics:
         for mode in args.modes:
-            env = make_env(args.scene, obs=mode, dynamics=dyn_name)
+            env = make_env(args.scene, obs=mode, dynamics=dyn_name,
+                           overrides=apply_overrides({}, args.env_set))
             dyn = make_dynamics(env.config.dynamics)
             per_step = None  # wall seconds per env step per env, from the last point
             for n in sorted(args.envs):
@@ -647,6 +658,7 @@ def main(argv=None) -> int:
                     date=info["date"],
                     uavjax_commit=info["git_commit"],
                     uavjax_uncommitted=info["git_uncommitted"],
+                    env_overrides=list(args.env_set),
                 )
                 rows.append(r)
                 save()

@@ -131,7 +131,8 @@ def test_env_keeps_the_inputs_the_classifier_was_trained_on(tmp_path):
         x, y, episode = separable(n=80, f=f)
         params, _ = clf.train_classifier(x, y, episode, FAST)
         path = clf.save_classifier(tmp_path / f"c{f}", params, FAST, {
-            "history": 5, "feature_size": f, "feature_names": feature_names(cfg_env, 20)})
+            "history": 5, "feature_size": f,
+            "feature_names": feature_names(cfg_env, 20, bearing)})
         loaded = clf.load_classifier(path)
         assert loaded.reads_bearing == bearing
         cfg = run_config(avoidance=f"classifier:{path}")

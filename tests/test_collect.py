@@ -91,12 +91,12 @@ def test_feature_names():
     from uavjax.env import env_config
 
     cfg = env_config("urban", {"obs_target_height": True})
-    names = collect.feature_names(cfg, 21)
+    names = collect.feature_names(cfg, 21, True)
     assert len(names) == 22 and names[0] == "d1" and names[-2:] == ["dz_ratio",
                                                                     "bearing_range"]
-    off = env_config("urban", {"avoidance": {"bearing_reading": False}})
-    assert collect.feature_names(off, 20)[-1] == "yaw_error"
-    assert len(collect.feature_names(env_config("urban", {"obs": "depth"}), 49)) == 50
+    assert collect.feature_names(env_config("urban"), 20, False)[-1] == "yaw_error"
+    depth = collect.feature_names(env_config("urban", {"obs": "depth"}), 49, True)
+    assert len(depth) == 50 and depth[-2:] == ["yaw_error", "bearing_range"]
 
 
 TINY_RUN = ["train.chunk_iters=10", "train.warmup_steps=80", "train.eval_trials=4",
@@ -144,8 +144,10 @@ def test_collect_then_expert_labels(tmp_path, monkeypatch):
     assert collect.main(args) == 2  # exists
     ds = load_dataset(out)
     a, g = ds.arrays, ds.num_groups
-    assert g == 48 and ds.meta["feature_size"] == 20 and ds.meta["history"] == 5
-    assert a["features"].shape == (48, 5, 20) and a["depth"].shape == (48, 5, 48, 48)
+    # The classifier's inputs: SPEC §4's 20 values and the range along the bearing.
+    assert g == 48 and ds.meta["feature_size"] == 21 and ds.meta["history"] == 5
+    assert ds.meta["feature_names"][-1] == collect.BEARING_FEATURE
+    assert a["features"].shape == (48, 5, 21) and a["depth"].shape == (48, 5, 48, 48)
     assert a["depth"].dtype == np.uint8 and a["trail"].shape == (48, 6, 3)
     assert a["near"].sum() == 24
     np.testing.assert_array_equal(
@@ -181,6 +183,18 @@ def test_collect_then_expert_labels(tmp_path, monkeypatch):
                                       jax.numpy.asarray(a["targets"][i]),
                                       env_cfg.avoidance))
         assert log.labels[i] == ("avoidance" if want else "normal")
+    # The last input is the horizontal ray towards the target in the true scene: the
+    # hit before the target, else the range.
+    from uavjax.raycast import cast_rays
+
+    p, t = a["positions"].reshape(-1, 3), np.repeat(a["targets"], 5, axis=0)
+    delta = (t - p) * np.array([1.0, 1.0, 0.0])
+    dist = np.linalg.norm(delta, axis=-1)
+    dirs = (delta / dist[:, None]).astype(np.float32)
+    hit = np.asarray(jax.vmap(lambda o, d: cast_rays(scene, o, d[None], 30.0)[0])(
+        jax.numpy.asarray(p), jax.numpy.asarray(dirs)))
+    want = np.where(hit < dist, hit, 30.0) / 30.0
+    np.testing.assert_allclose(a["features"][..., 20].reshape(-1), want, atol=1e-4)
 
     # The scene comes from the dataset's scene.npz, exactly as flown: labelling needs
     # no rebuild (which differs in its last bits on another platform).

@@ -81,10 +81,13 @@ def test_flag_appended_and_depth_mode():
 
 
 def test_classifier_history_ends_with_the_bearing_reading(open_env):
-    """SimState.history holds the observation's features, then the range towards the
-    target / range: a wall 12 m away along the bearing reads 12 / 30, whatever the
-    heading; the observation stays SPEC §4's 20 values."""
-    env, state, step = open_env
+    """With the classifier's inputs, SimState.history holds the observation's features,
+    then the range towards the target / range: a box corner 12 m away along the bearing
+    reads 12 / 30, whatever the heading; the observation stays SPEC §4's 20 values.
+    A baseline's env (no classifier) keeps the observation's features only."""
+    assert open_env[0].history_size == open_env[0].feature_size == 20
+    env = make_env("urban", random_scene=True, max_steps=5, classifier_inputs=True)
+    state, step = env.reset(jax.random.key(0)), jax.jit(env.step)
     assert env.history_size == env.feature_size + 1 == 21
     wall = 12.0 / np.sqrt(2.0)  # a box whose corner lies ≈ 12 m along the bearing
     scene = scene_from_arrays([(wall + 0.6 + 40.0, wall + 0.6 + 40.0, 30.0)],
@@ -101,7 +104,7 @@ def test_classifier_history_ends_with_the_bearing_reading(open_env):
     assert h.shape == (5, 21) and nxt.obs.shape == (20,)
     np.testing.assert_allclose(h[-1, :20], np.asarray(nxt.obs), atol=1e-6)
     assert h[-1, 20] == pytest.approx(want / 30.0, abs=1e-4)
-    off = make_env("urban", avoidance={"bearing_reading": False})
+    off = make_env("urban", avoidance={"bearing_reading": False}, classifier_inputs=True)
     assert off.history_size == off.feature_size == 20
 
 

@@ -19,7 +19,8 @@
 * **Classifier inputs**: the env keeps the last ``history`` feature vectors
   (``SimState.history``): the observation's features, then (``bearing_reading``, on by
   default, beyond SPEC §9) the range along the target's bearing divided by the sensor
-  range. The 7 horizontal sensors are 30° apart and the target is often between them,
+  range — cast only where a classifier reads it or ``collect`` records it
+  (``uavjax.env.build_env``'s ``classifier_inputs``). The 7 horizontal sensors are 30° apart and the target is often between them,
   so without that reading the classifier cannot tell whether the way to the target is
   blocked (``benchmarks/README.md``, "What the classifier reads"). The policy never
   sees it: the observation is SPEC §4's.

@@ -160,7 +160,7 @@ def load_run(run_dir: str | Path):
     ckpt_dir = (run_dir / "checkpoints").resolve()
     if not ckpt_dir.is_dir() or not any(ckpt_dir.iterdir()):
         raise ConfigError(f"no checkpoint in {ckpt_dir}")
-    trainer = make_trainer(cfg)
+    trainer = make_trainer(cfg, classifier_inputs=True)  # the env records them
     absl_log, level = _quiet_absl()
     manager = ocp.CheckpointManager(ckpt_dir, item_names=("state", "meta"))
     try:
@@ -408,14 +408,14 @@ def group_arrays(records, t, n, near, env, ccfg: CollectConfig, history: int,
 BEARING_FEATURE = "bearing_range"
 
 
-def feature_names(env_cfg: Any, feature_size: int) -> list[str]:
+def feature_names(env_cfg: Any, feature_size: int, bearing: bool) -> list[str]:
     """Names of the classifier feature vector's entries: the observation's (SPEC §4),
-    e.g. ``d1 … d12``, ``heading_x``, then ``bearing_range`` with
-    ``avoidance.bearing_reading``. ``feature_size``: the observation's features."""
+    e.g. ``d1 … d12``, ``heading_x``, then ``bearing_range`` if ``bearing``.
+    ``feature_size``: the observation's features."""
     phi = ["heading_x", "heading_y", "heading_z", "vel_x", "vel_y", "vel_z"]
     zeta = ["distance_ratio", "yaw_error"] + (["dz_ratio"] if env_cfg.obs_target_height
                                               else [])
-    tail = [BEARING_FEATURE] if env_cfg.avoidance.bearing_reading else []
+    tail = [BEARING_FEATURE] if bearing else []
     if env_cfg.obs == "depth":
         code = feature_size - 1 - len(phi) - len(zeta)
         return ["d1", *[f"c{i + 1}" for i in range(code)], *phi, *zeta, *tail]
@@ -616,7 +616,8 @@ def collect(run_dir: str | Path, out: str | Path | None = None,
         "near_groups": int(near.sum()),
         "history": history,
         "feature_size": env.history_size,
-        "feature_names": feature_names(cfg.env, env.feature_size),
+        "feature_names": feature_names(cfg.env, env.feature_size,
+                                       env.history_size > env.feature_size),
         "env_steps_flown": int(records["steps"].size - records["steps"].shape[1]),
         "collect": config_lib.to_dict(ccfg),
         "depth_max": cfg.env.sensors.depth_max,

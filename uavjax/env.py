@@ -182,7 +182,8 @@ def make_env(scene: str | Path = "urban", obs: str | None = None,
              avoidance: str | Classifier | None = None, *,
              encoder: Encoder | None = None, config: str | Path | None = None,
              scene_key: jax.Array | None = None,
-             overrides: Mapping[str, Any] | None = None, **fields: Any) -> Env:
+             overrides: Mapping[str, Any] | None = None,
+             classifier_inputs: bool | None = None, **fields: Any) -> Env:
     """Builds the env (SPEC §2–§6).
 
     Args:
@@ -195,6 +196,7 @@ def make_env(scene: str | Path = "urban", obs: str | None = None,
       scene_key: PRNG key of the shared scene (default ``key(0)``).
       overrides: a nested mapping merged over the config, e.g.
         ``{"scene": {"trees": {"count": 0}}}`` (the only way to reach ``scene``).
+      classifier_inputs: see :func:`build_env`.
       **fields: top-level config fields, e.g. ``max_steps=100`` or
         ``rewards={"kind": "progress"}``.
     """
@@ -222,13 +224,23 @@ def make_env(scene: str | Path = "urban", obs: str | None = None,
                                   "classifier itself (see uavjax.classifier)")
         over = config_lib.merge(over, {"avoidance": {"source": source}})
     cfg = env_config(scene, over, config)
-    return build_env(cfg, classifier=classifier, encoder=encoder, scene_key=scene_key)
+    return build_env(cfg, classifier=classifier, encoder=encoder, scene_key=scene_key,
+                     classifier_inputs=classifier_inputs)
 
 
 def build_env(cfg: EnvConfig, *, classifier: Classifier | None = None,
               encoder: Encoder | None = None,
-              scene_key: jax.Array | None = None) -> Env:
-    """Builds the env from a validated :class:`EnvConfig`."""
+              scene_key: jax.Array | None = None,
+              classifier_inputs: bool | None = None) -> Env:
+    """Builds the env from a validated :class:`EnvConfig`.
+
+    ``SimState.history`` keeps the last ``avoidance.history`` feature vectors: the
+    observation's features, then (``avoidance.bearing_reading``) the range along the
+    target's bearing, when ``classifier_inputs`` — by default only if a classifier reads
+    them (``avoidance.source == "classifier"``); ``python -m uavjax.collect`` asks for
+    them explicitly. Without, the vectors are the observation's features and no extra
+    ray is cast. ``Env.history_size`` says which.
+    """
     if cfg.avoidance.source == "classifier" and classifier is None:
         raise ConfigError("avoidance.source: 'classifier' needs a classifier callable")
     dyn = make_dynamics(cfg.dynamics)
@@ -245,7 +257,10 @@ def build_env(cfg: EnvConfig, *, classifier: Classifier | None = None,
     feature_size += int(cfg.obs_target_height)
     use_flag = ac.source != "none"
     obs_size = feature_size + int(use_flag)
-    history_size = feature_size + int(ac.bearing_reading)
+    if classifier_inputs is None:
+        classifier_inputs = ac.source == "classifier"
+    with_bearing = ac.bearing_reading and classifier_inputs
+    history_size = feature_size + int(with_bearing)
     v_scale = jnp.array([dc.v_max_horizontal, dc.v_max_horizontal, dc.v_max_vertical])
 
     def scene_of(sim: SimState) -> Scene:
@@ -336,7 +351,7 @@ def build_env(cfg: EnvConfig, *, classifier: Classifier | None = None,
         feats = jnp.nan_to_num(feats.astype(jnp.float32), nan=0.0, posinf=1.0,
                                neginf=-1.0)
         clf_feats = feats
-        if ac.bearing_reading:  # its own key, so the sensors' noise is unchanged
+        if with_bearing:  # its own key, so the sensors' noise is unchanged
             bearing = sensors_lib.bearing_reading(local, pos, heading, target, sc,
                                                   jax.random.fold_in(k_range, 1))
             clf_feats = jnp.concatenate([feats, jnp.nan_to_num(

@@ -233,7 +233,8 @@ def run_agent(cfg: RunConfig, env: Env, **kwargs: Any):
                       unpack=_obs_codec(cfg, env).unpack, **kwargs)
 
 
-def make_trainer(cfg: RunConfig, *, env: Env | None = None) -> Trainer:
+def make_trainer(cfg: RunConfig, *, env: Env | None = None,
+                 classifier_inputs: bool | None = None) -> Trainer:
     """Builds the env, agent, buffer and the jitted chunk for ``cfg``.
 
     With more than one device (``train.devices``, :mod:`uavjax.sharding`) the chunk is a
@@ -251,7 +252,8 @@ def make_trainer(cfg: RunConfig, *, env: Env | None = None) -> Trainer:
     sharding.check_divisible(tc.num_envs, cfg.agent.batch_size, tc.buffer_capacity, d)
     if env is None:
         classifier = _classifier_for(cfg)
-        env = build_env(cfg.env, encoder=_encoder_for(cfg), classifier=classifier)
+        env = build_env(cfg.env, encoder=_encoder_for(cfg), classifier=classifier,
+                        classifier_inputs=classifier_inputs)
         if classifier is not None:
             classifier.check_env(env)
     benv = batch_env(env, tc.num_envs)
