@@ -34,7 +34,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common  # noqa: E402
 
-from uavjax.collect import BEARING_FEATURE  # noqa: E402
+from uavjax.collect import ends_with_bearing  # noqa: E402
 
 
 def parse_rules(text: str) -> list[tuple[float, float, str]]:
@@ -72,7 +72,7 @@ def input_features(ds, name: str) -> np.ndarray:
     if name == "recorded":
         return x
     names = ds.meta["feature_names"]
-    end = len(names) - int(names[-1] == BEARING_FEATURE)
+    end = len(names) - int(ends_with_bearing(names))
     if name == "observation":
         return x[..., :end]
     tail = x[..., names.index("heading_x"):end]  # φ and ζ
@@ -91,8 +91,7 @@ def proxy_f1(ds, lookahead: float) -> dict[str, float]:
 
     truth = expert_verdicts(ds, ExpertRule("any", lookahead, 0.0))
     preds = {"interpolated": bearing_readings(ds)[..., 0] < lookahead}
-    names = ds.meta["feature_names"]
-    if names[-1] == BEARING_FEATURE:
+    if ends_with_bearing(ds.meta["feature_names"]):
         preds["recorded"] = ds.arrays["features"][..., -1] * float(ds.meta["range"]) \
             < lookahead
     out = {}

@@ -559,6 +559,12 @@ def parse_args(argv=None) -> argparse.Namespace:
         "avoidance.bearing_reading=false (repeatable; recorded in each row)",
     )
     p.add_argument(
+        "--classifier-inputs",
+        action="store_true",
+        help="envs that keep the avoidance classifier's inputs, as a -H run's and "
+        "collect's do (the range along the target's bearing: one more ray a step)",
+    )
+    p.add_argument(
         "--json",
         default=None,
         help="output (default benchmarks/results/env_<device>.json); rows "
@@ -625,7 +631,8 @@ def main(argv=None) -> int:
     for dyn_name in args.dynamics:
         for mode in args.modes:
             env = make_env(args.scene, obs=mode, dynamics=dyn_name,
-                           overrides=apply_overrides({}, args.env_set))
+                           overrides=apply_overrides({}, args.env_set),
+                           classifier_inputs=args.classifier_inputs or None)
             dyn = make_dynamics(env.config.dynamics)
             per_step = None  # wall seconds per env step per env, from the last point
             for n in sorted(args.envs):
@@ -659,6 +666,7 @@ def main(argv=None) -> int:
                     uavjax_commit=info["git_commit"],
                     uavjax_uncommitted=info["git_uncommitted"],
                     env_overrides=list(args.env_set),
+                    classifier_inputs=env.history_size > env.feature_size,
                 )
                 rows.append(r)
                 save()

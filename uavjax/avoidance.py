@@ -20,10 +20,10 @@
   (``SimState.history``): the observation's features, then (``bearing_reading``, on by
   default, beyond SPEC §9) the range along the target's bearing divided by the sensor
   range — cast only where a classifier reads it or ``collect`` records it
-  (``uavjax.env.build_env``'s ``classifier_inputs``). The 7 horizontal sensors are 30° apart and the target is often between them,
-  so without that reading the classifier cannot tell whether the way to the target is
-  blocked (``benchmarks/README.md``, "What the classifier reads"). The policy never
-  sees it: the observation is SPEC §4's.
+  (``uavjax.env.build_env``'s ``classifier_inputs``). The 7 horizontal sensors are 30°
+  apart and the target is often between them, so without that reading the classifier
+  cannot tell whether the way to the target is blocked (``benchmarks/README.md``, "What
+  the classifier reads"). The policy never sees it: the observation is SPEC §4's.
 """
 
 from __future__ import annotations
@@ -36,7 +36,12 @@ import jax.numpy as jnp
 from uavjax.config import bounded
 from uavjax.raycast import cast_rays
 from uavjax.scenes import Scene
-from uavjax.sensors import HORIZONTAL, sensor_directions
+from uavjax.sensors import (
+    HORIZONTAL,
+    MIN_HORIZONTAL,
+    horizontal_direction,
+    sensor_directions,
+)
 
 AVOIDANCE_SOURCES = ("none", "expert", "classifier")
 
@@ -91,14 +96,13 @@ def select_secondary(position: jax.Array, heading: jax.Array, target: jax.Array,
 def expert_says_avoid(scene: Scene, position: jax.Array, target: jax.Array,
                       cfg: AvoidanceConfig) -> jax.Array:
     """SPEC §9's rule with the true scene: blocked ahead, too tall for a small climb. ``[]``."""
-    delta = (target - position).at[2].set(0.0)
-    dist = jnp.linalg.norm(delta)
-    direction = delta / jnp.maximum(dist, 1e-6)
+    x_axis = jnp.array([1.0, 0.0, 0.0])  # any: the verdict is False straight above
+    direction, dist = horizontal_direction(position, target, x_axis)
     look = jnp.minimum(cfg.expert_lookahead, dist)
     origins = jnp.stack([position, position + jnp.array([0.0, 0.0, cfg.expert_climb])])
     d = cast_rays(scene, origins, jnp.broadcast_to(direction, (2, 1, 3)),
                   cfg.expert_lookahead)[:, 0]
-    return (d[0] < look) & (d[1] < look) & (dist > 1e-3)
+    return (d[0] < look) & (d[1] < look) & (dist > MIN_HORIZONTAL)
 
 
 def update_flag(prev: jax.Array, says_avoid: jax.Array, horizontal: jax.Array,

@@ -409,10 +409,9 @@ def parse_avoidance(spec: str) -> Path | None:
 def reads_bearing(info: Mapping[str, Any]) -> bool:
     """Whether a classifier record's inputs end with the range along the target's
     bearing (``avoidance.bearing_reading``); False for records without feature names."""
-    from uavjax.collect import BEARING_FEATURE  # noqa: PLC0415
+    from uavjax.collect import ends_with_bearing  # noqa: PLC0415
 
-    names = info.get("feature_names") or []
-    return bool(names) and names[-1] == BEARING_FEATURE
+    return ends_with_bearing(info.get("feature_names"))
 
 
 def classifier_for_run(run_cfg: Any) -> LoadedClassifier | None:

@@ -55,7 +55,7 @@ import json
 import logging
 import sys
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -406,6 +406,12 @@ def group_arrays(records, t, n, near, env, ccfg: CollectConfig, history: int,
 
 #: Name of the classifier's last input when ``avoidance.bearing_reading`` is on.
 BEARING_FEATURE = "bearing_range"
+
+
+def ends_with_bearing(names: Sequence[str] | None) -> bool:
+    """Whether feature names (a dataset's or a classifier's) end with the range along the
+    target's bearing; False without names (records older than it)."""
+    return bool(names) and names[-1] == BEARING_FEATURE
 
 
 def feature_names(env_cfg: Any, feature_size: int, bearing: bool) -> list[str]:

@@ -348,15 +348,14 @@ def build_env(cfg: EnvConfig, *, classifier: Classifier | None = None,
         else:
             raster = None
             feats = jnp.concatenate([readings / sc.range, phi, zeta])
-        feats = jnp.nan_to_num(feats.astype(jnp.float32), nan=0.0, posinf=1.0,
-                               neginf=-1.0)
-        clf_feats = feats
         if with_bearing:  # its own key, so the sensors' noise is unchanged
             bearing = sensors_lib.bearing_reading(local, pos, heading, target, sc,
                                                   jax.random.fold_in(k_range, 1))
-            clf_feats = jnp.concatenate([feats, jnp.nan_to_num(
-                bearing / sc.range, nan=1.0, posinf=1.0, neginf=0.0)[None]])
-        return feats, clf_feats, readings, raster, overflow, dist, yaw
+            feats = jnp.concatenate([feats, bearing[None] / sc.range])
+        clf_feats = jnp.nan_to_num(feats.astype(jnp.float32), nan=0.0, posinf=1.0,
+                                   neginf=-1.0)
+        return (clf_feats[:feature_size], clf_feats, readings, raster, overflow, dist,
+                yaw)
 
     def verdict(scene, pos, target, history):
         if ac.source == "expert":

@@ -202,6 +202,21 @@ def range_readings(
     return _corrupt(dist, cfg.range, cfg, key), overflow
 
 
+#: Below this horizontal distance (m) a point counts as straight above or below.
+MIN_HORIZONTAL = 1e-3
+
+
+def horizontal_direction(position: jax.Array, point: jax.Array, fallback: jax.Array
+                         ) -> tuple[jax.Array, jax.Array]:
+    """``(unit [3], distance [])``: the horizontal direction from ``position`` to
+    ``point`` and the horizontal distance; ``fallback [3]`` when the point is within
+    ``MIN_HORIZONTAL`` of straight above or below. Safe to differentiate."""
+    delta = (point - position).at[2].set(0.0)
+    dist = jnp.linalg.norm(delta)
+    far = dist > MIN_HORIZONTAL
+    return jnp.where(far, delta / jnp.where(far, dist, 1.0), fallback), dist
+
+
 def bearing_reading(
     scene: Scene,
     position: jax.Array,
@@ -219,12 +234,9 @@ def bearing_reading(
     Noise and dropouts as for the range sensors. Not one of SPEC §3's sensors: the
     avoidance classifier reads it (``AvoidanceConfig.bearing_reading``).
     """
-    delta = (target - position).at[2].set(0.0)
-    dist = jnp.linalg.norm(delta)
-    safe = dist > 1e-3
-    direction = jnp.where(safe, delta / jnp.where(safe, dist, 1.0), heading)
+    direction, dist = horizontal_direction(position, target, heading)
     hit = raycast.cast_rays(scene, position, direction[None], cfg.range)[0]
-    reading = jnp.where(safe & (hit < dist), hit, cfg.range)
+    reading = jnp.where((dist > MIN_HORIZONTAL) & (hit < dist), hit, cfg.range)
     return _corrupt(reading[None], cfg.range, cfg, key)[0]
 
 
