@@ -222,7 +222,7 @@ def test_range_readings_wall_closed_form():
 bearing = jax.jit(sensors.bearing_reading, static_argnames="cfg")
 
 
-@pytest.mark.parametrize("target_deg", [0.0, 17.0, 45.0, 100.0])
+@pytest.mark.parametrize("target_deg", [0.0, 17.0, 45.0, 75.0, 100.0])
 def test_bearing_reading_closed_form(target_deg):
     """A wall x = 10 m: the ray towards a target at bearing β reads 10 / cos β (m),
     whatever the heading; clear (the range) when the wall is beyond the target, the
@@ -239,7 +239,9 @@ def test_bearing_reading_closed_form(target_deg):
     assert float(bearing(scene, pos, heading(0.0), near, CFG)) == CFG.range
 
 
-def test_bearing_reading_target_overhead_looks_along_heading():
+def test_bearing_reading_target_overhead_is_clear_and_finite():
+    """Straight above there is no horizontal way to block: clear, though a wall 5.5 m
+    ahead along the heading would read 5.5 if the fallback direction were cast."""
     pos = np.array([0.0, 0.0, 20.0], np.float32)
     scene = make_scene([[0.0, 6.5, 50.0]], [[100.0, 0.5, 50.0]])  # wall y = 6 m
     above = pos + np.array([0.0, 0.0, 50.0], np.float32)
