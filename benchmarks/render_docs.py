@@ -4,7 +4,7 @@
     python benchmarks/render_docs.py --check    # exit 1, with a diff, if any block differs
     python benchmarks/render_docs.py --list     # the blocks, their sources, where they sit
 
-A generated block in README.md, benchmarks/README.md or docs/RESULTS.md (``DOCS``)::
+A generated block in README.md, benchmarks/README.md, docs/RESULTS.md or docs/quadrotor.md (``DOCS``)::
 
     <!-- render:NAME -->
     ... written by this script: edit the JSON or the block's function, never this ...
@@ -65,7 +65,7 @@ from uavjax.tables import (  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 #: The documents whose blocks are rendered (repository-relative).
-DOCS = ("README.md", "benchmarks/README.md", "docs/RESULTS.md")
+DOCS = ("README.md", "benchmarks/README.md", "docs/RESULTS.md", "docs/quadrotor.md")
 #: What every source's ``provenance`` must hold.
 PROVENANCE_FIELDS = ("commit", "device", "versions", "date", "command")
 
@@ -854,15 +854,12 @@ def _multi(data):
                         captions(data)])
 
 
+@block("dynamics_cpu", f"{RESULTS}/dynamics_cpu.json")
 def dynamics_table(data):
     """bench_dynamics.py's JSON: env steps/s of each vehicle per N, the quadrotor's
     cost over the point mass, and the trajectory error of its 50 ms sub-step.
 
-    Not registered yet (no measured JSON is committed): once
-    ``benchmarks/results/dynamics_cpu.json`` (or ``_gpu``) exists, decorate with
-    ``@block("dynamics_cpu", f"{RESULTS}/dynamics_cpu.json")`` and put
-    ``<!-- render:dynamics_cpu -->`` … ``<!-- /render:dynamics_cpu -->`` in
-    docs/quadrotor.md.
+    Rendered into docs/quadrotor.md (a GPU JSON would get its own block).
     """
     (path, d), = data.items()
     names = [n for n in ("point_mass", "quadrotor", "quadrotor_fine")

@@ -290,7 +290,7 @@ def test_whole_study_tiny_then_rerun_skips(tmp_path, encoder16, capsys):
     # 2. A person's labels for that dataset (here: alternating), then the rest.
     labels = write_labels_file(tmp_path / "mine.jsonl", ds, {
         g: ("avoidance" if g % 2 else "normal") for g in range(ds.num_groups)}, "test")
-    code, text, err = run_main([*args, "--labels", str(labels)], capsys)
+    code, text, err = run_main([*args, "--labels", str(labels), "--jobs", "2"], capsys)
     assert code == 0, err
     assert "9 of 15 stages already done; 6 to run" in text
     assert "stage 15/15: evaluate TD3-H (depth) urban s0: done" in text
