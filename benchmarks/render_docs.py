@@ -839,9 +839,9 @@ PENDING = {
 
 
 
-# Several UAVs per world (benchmarks/bench_multi.py). To be registered once the lead's
-# run has written the JSON: @block("multi_cpu", f"{RESULTS}/multi_cpu.json") (and
-# multi_gpu), with the markers <!-- render:multi_cpu --> … in benchmarks/README.md.
+# Several UAVs per world (benchmarks/bench_multi.py); a GPU JSON would get a multi_gpu
+# block of its own.
+@block("multi_cpu", f"{RESULTS}/multi_cpu.json")
 def _multi(data):
     (path, d), = data.items()
     rows = []
@@ -890,6 +890,19 @@ def dynamics_table(data):
                          for n, e in err.items() if isinstance(e, dict)) + ".")
     parts.append(captions(data))
     return "\n\n".join(parts)
+
+
+@block("worlds_cpu", f"{RESULTS}/worlds_cpu.json")
+def worlds_table(data):
+    """bench_worlds.py's JSON: env steps/s with 0 (static), 32 and 128 moving obstacles,
+    each against the static scene at the same N, and the movers' broad-phase overflow."""
+    (path, d), = data.items()
+    rows = [[r["num_envs"], r["movers"] or "0 (static)", rate(r["env_steps_per_s"]),
+             f"{r['ratio_to_static']:.2f}×", f"{r['overflow_share']:.4f}",
+             num(r["compile_s"], 1)] for r in d["rows"]]
+    heads = ["N", "moving obstacles", "env steps/s", "step time / static",
+             f"steps with > {d['mover_capacity']} movers in reach", "compile (s)"]
+    return "\n\n".join([table(heads, rows, "rrrrrr"), captions(data)])
 
 
 # Depth sensing (issue 26; bench_env.py --modes depth, benchmarks/gpu_depth.sh); add the
