@@ -7,7 +7,8 @@ flags every arm shares and each arm's own, optional extra evaluations
     name: traffic_speed            # the summary's and the render block's name
     title: TD3 on urban_traffic against the traffic's speed
     seeds: 5                       # seeds 0..4, or a list [0, 1, 2]
-    reference: speed_0             # an arm, or arm/evaluation
+    reference: speed_0             # an arm, or arm/evaluation (optional)
+    comparisons: [[speed_10, speed_5]]   # more pairs [row, reference] (optional)
     train: [--config, configs/fast_cpu.yaml, --scene, urban_traffic]
     evaluations:                   # every arm: name -> evaluate flags (optional)
       nominal: [--randomize, off]
@@ -28,8 +29,9 @@ rates; with several UAVs per world the UAV–UAV collision rate, the SR of each 
 the share of worlds where every UAV arrived) and per row (an arm's own evaluation, or
 ``arm/evaluation``) the numbers across seeds — :func:`uavjax.evaluation.model_row`: the
 mean with its 95 % t interval and the sample sd (n − 1) — and the row against the
-reference, paired by seed (:func:`uavjax.evaluation.compare_rows`; "better" only when the
-interval of the difference excludes 0, a claim only with >= 5 seeds).
+reference and in each pair of ``comparisons``, paired by seed (:func:`uavjax.stats.compare`
+on the seeds both rows have; "better" only when the interval of the difference excludes 0,
+a claim only with >= 5 seeds).
 
     python benchmarks/learn_grid.py benchmarks/grids/traffic_speed.yaml --jobs 8
     python benchmarks/learn_grid.py GRID.yaml --dry-run       # check it, print commands
@@ -78,8 +80,8 @@ EVALUATION_FILE, EVALUATION_TRIALS = "evaluation.json", "trials.jsonl"
 RESERVED = ("--seed", "--run-dir", "--resume", "--no-progress")
 NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 ARM_KEYS = {"name", "train", "evaluations", "label"}
-GRID_KEYS = {"name", "title", "description", "seeds", "reference", "train",
-             "evaluations", "arms", "trials_note"}
+GRID_KEYS = {"name", "title", "description", "seeds", "reference", "comparisons",
+             "train", "evaluations", "arms"}
 
 
 class Arm(NamedTuple):
@@ -102,6 +104,14 @@ class Grid(NamedTuple):
     reference: str | None
     arms: tuple[Arm, ...]
     path: str
+    comparisons: tuple[tuple[str, str], ...] = ()
+
+    def pairs(self) -> list[tuple[str, str]]:
+        """Every (row, reference) compared: each row against the grid's reference,
+        then the explicit ``comparisons`` (each pair once)."""
+        out = [(r, self.reference) for a in self.arms for r in row_names(a)
+               if self.reference and r != self.reference]
+        return out + [p for p in self.comparisons if p not in out]
 
 
 class Job(NamedTuple):
@@ -217,14 +227,28 @@ def load_grid(path: str | Path) -> Grid:
         evals = {**common_evals, **_evaluations(a.get("evaluations"),
                                                 f"{path}: arm {aname}: evaluations")}
         arms.append(Arm(aname, str(a.get("label", aname)), common + own, evals))
+    rows = {r for arm in arms for r in row_names(arm)}
+
+    def check_row(value: Any, where: str) -> str:
+        if value not in rows:
+            raise ConfigError(f"{path}: {where}: {value!r} is no arm (or arm/evaluation) "
+                              f"of the grid (rows: {', '.join(sorted(rows))})")
+        return value
+
     ref = data.get("reference")
     if ref is not None:
-        rows = {r for arm in arms for r in row_names(arm)}
-        if ref not in rows:
-            raise ConfigError(f"{path}: reference: {ref!r} is no arm (or arm/evaluation) "
-                              f"of the grid (rows: {', '.join(sorted(rows))})")
+        check_row(ref, "reference")
+    pairs = data.get("comparisons") or []
+    if not isinstance(pairs, list) or not all(
+            isinstance(p, list) and len(p) == 2 for p in pairs):
+        raise ConfigError(f"{path}: comparisons: a list of pairs [row, reference]")
+    pairs = tuple((check_row(a, f"comparisons[{i}]"), check_row(b, f"comparisons[{i}]"))
+                  for i, (a, b) in enumerate(pairs))
+    for a, b in pairs:
+        if a == b:
+            raise ConfigError(f"{path}: comparisons: {a!r} against itself")
     return Grid(name, str(data.get("title", name)), str(data.get("description", "")),
-                tuple(seeds), ref, tuple(arms), str(path))
+                tuple(seeds), ref, tuple(arms), str(path), pairs)
 
 
 def row_names(arm: Arm) -> list[str]:
@@ -573,6 +597,24 @@ def summarize_grid(grid: Grid, results: Mapping[str, Mapping[str, Mapping[str, A
     return rows
 
 
+def comparisons(grid: Grid, results: Mapping[str, Mapping[str, Mapping[str, Any]]]
+                ) -> list[dict[str, Any]]:
+    """Each pair of :meth:`Grid.pairs` with results in both rows: ``row − reference``
+    on SR (and on the UAV–UAV collision rate where both have one), paired by seed."""
+    out = []
+    for row, ref in grid.pairs():
+        a, b = results.get(row, {}), results.get(ref, {})
+        sr = compare_paired(a, b, "sr")
+        if sr is None:
+            continue
+        entry = {"row": row, "reference": ref, "sr": sr}
+        uav = compare_paired(a, b, "uav_collision_rate", higher_is_better=False)
+        if uav is not None:
+            entry["uav_collision_rate"] = uav
+        out.append(entry)
+    return out
+
+
 def summary(grid: Grid, runs: Path, statuses: Mapping[str, Any] | None = None
             ) -> dict[str, Any]:
     """The summary JSON of the grid's runs under ``runs`` (provenance added when
@@ -585,12 +627,13 @@ def summary(grid: Grid, runs: Path, statuses: Mapping[str, Any] | None = None
         "grid": grid.name, "title": grid.title, "description": grid.description,
         "arms_file": grid.path, "runs_dir": str(runs), "seeds": list(grid.seeds),
         "reference": grid.reference,
+        "comparisons": comparisons(grid, results),
         "arms": {a.name: {"label": a.label, "train": list(a.train),
                           "evaluations": {k: list(v) for k, v in a.evaluations.items()}}
                  for a in grid.arms},
         "intervals": {"run_sr": "95 % Wilson over the run's evaluation trials",
                       "across_seeds": "mean, 95 % t interval (n - 1 df), sample sd "
-                      "(n - 1)", "vs_reference": "row - reference, paired by seed: 95 % "
+                      "(n - 1)", "comparisons": "row - reference, paired by seed: 95 % "
                       f"t interval of the differences; 'better' / 'worse' only when it "
                       f"excludes 0; a claim only with >= {stats.MIN_SEEDS} seeds"},
         "rows": rows, "missing": missing, "statuses": dict(statuses or {}),
@@ -628,11 +671,14 @@ def markdown(data: Mapping[str, Any]) -> str:
               "mean steps", "collision"]
     if multi:
         header += ["UAV–UAV collision [95 % t]", "all UAVs arrived"]
+    def label(name: str) -> str:
+        v = data["rows"][name]
+        return v["label"] + (f" / {v['evaluation']}" if v["evaluation"] else "")
+
     body = []
-    for v in rows.values():
+    for name, v in rows.items():
         row = v["row"]
-        label = v["label"] + (f" / {v['evaluation']}" if v["evaluation"] else "")
-        cells = [label, len(row["seeds"]), sr_cell(row), _per_seed_cell(v),
+        cells = [label(name), len(row["seeds"]), sr_cell(row), _per_seed_cell(v),
                  metric_cell(row, "weighted_ass"), metric_cell(row, "mean_steps"),
                  num(row["collision_rate"]["mean"]) if "collision_rate" in row
                  else MISSING]
@@ -645,23 +691,16 @@ def markdown(data: Mapping[str, Any]) -> str:
              "run; SR per run with its 95 % Wilson interval; across seeds the mean, its "
              "95 % t interval and the sample sd)",
              table(header, body, "lrllrrr" + ("rr" if multi else ""))]
-    ref = data.get("reference")
-    if ref and ref in rows:
-        lines = []
-        for name, v in rows.items():
-            vs = (v.get("vs_reference") or {}).get("sr")
-            if vs is None:
-                continue
-            c = stats.Comparison(stats.Interval(vs["difference"], vs["low"], vs["high"],
-                                                vs["confidence"], vs["method"]),
-                                 vs["verdict"], True, len(vs["seeds"]), len(vs["seeds"]),
-                                 stats.MIN_SEEDS)
-            lines.append(comparison_line(rows[name]["label"] + (
-                f" / {v['evaluation']}" if v["evaluation"] else ""),
-                rows[ref]["label"] + (f" / {rows[ref]['evaluation']}"
-                                      if rows[ref]["evaluation"] else ""), c))
-        if lines:
-            parts.append("\n".join(lines))
+    lines = []
+    for c in data.get("comparisons", []):
+        vs = c["sr"]
+        n = len(vs["seeds"])
+        comp = stats.Comparison(stats.Interval(vs["difference"], vs["low"], vs["high"],
+                                               vs["confidence"], vs["method"]),
+                                vs["verdict"], True, n, n, stats.MIN_SEEDS)
+        lines.append(comparison_line(label(c["row"]), label(c["reference"]), comp))
+    if lines:
+        parts.append("\n".join(lines))
     if data.get("missing"):
         parts.append(f"Not finished: {', '.join(data['missing'])}.")
     return "\n\n".join(parts)
@@ -690,9 +729,25 @@ def build_parser() -> argparse.ArgumentParser:
                    help="check the arms file and every arm's flags; print the commands")
     p.add_argument("--summary-only", action="store_true",
                    help="run nothing: summarise the finished runs")
+    p.add_argument("--extra-train", default="", metavar="FLAGS",
+                   help="flags added to every training, e.g. a smoke check at a tiny "
+                   "size: \"--num-envs 4 train.max_env_steps=400 train.eval_trials=4\" "
+                   "(use another --runs and --summary)")
+    p.add_argument("--extra-evaluate", default="", metavar="FLAGS",
+                   help="flags added to every extra evaluation, e.g. \"--trials 4\"")
     p.add_argument("--no-check", action="store_true",
                    help="skip parsing every arm's flags before starting")
     return p
+
+
+def with_extra(grid: Grid, train: Sequence[str], evaluate: Sequence[str]) -> Grid:
+    """The grid with ``train`` flags after every arm's and ``evaluate`` flags after
+    every extra evaluation's."""
+    _check_reserved(train, "--extra-train")
+    return grid._replace(arms=tuple(a._replace(
+        train=a.train + tuple(train),
+        evaluations={k: v + tuple(evaluate) for k, v in a.evaluations.items()})
+        for a in grid.arms))
 
 
 def _select(grid: Grid, arms: str | None, seeds: str | None
@@ -722,7 +777,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.jobs < 1:
             raise ConfigError(f"--jobs: must be >= 1, got {args.jobs}")
-        grid = load_grid(args.arms_file)
+        grid = with_extra(load_grid(args.arms_file),
+                          _args(args.extra_train, "--extra-train"),
+                          _args(args.extra_evaluate, "--extra-evaluate"))
         arms, seeds = _select(grid, args.arms, args.seeds)
         if not (args.no_check or args.summary_only):
             check_flags(grid)

@@ -51,7 +51,7 @@ def _write_run(run_dir, metrics, *, file="eval.json", num_uavs=None, trials=None
 
 
 def test_summary_numbers_against_hand_computation(tmp_path):
-    grid = lg.load_grid(_grid_file(tmp_path))
+    grid = lg.load_grid(_grid_file(tmp_path, comparisons=[["b/rand", "b"]]))
     runs = tmp_path / "runs"
     # a: SR 0.50, 0.60, 0.70 of 20 trials; b: 0.70, 0.85, 0.85 (b − a: .20, .25, .15)
     for seed, (sa, sb) in enumerate([(0.5, 0.7), (0.6, 0.85), (0.7, 0.85)]):
@@ -86,6 +86,11 @@ def test_summary_numbers_against_hand_computation(tmp_path):
     assert vs["paired"] and vs["seeds"] == ["0", "1", "2"]
     assert vs["verdict"] == "better" and vs["claim"].startswith("no claim (3 seeds")
     assert "vs_reference" not in a
+    assert [(c["row"], c["reference"]) for c in data["comparisons"]] == [
+        ("b", "a"), ("b/rand", "a"), ("b/rand", "b")]
+    one = data["comparisons"][2]["sr"]  # one shared seed: 0.4 − 0.7, no interval
+    assert one["difference"] == pytest.approx(-0.3) and math.isnan(one["low"])
+    assert one["verdict"] == "no significant difference"
     # the extra evaluation: one seed, no interval
     r = data["rows"]["b/rand"]
     assert r["seeds"] == ["0"] and math.isnan(r["sr_across_seeds"]["sample_sd"])
@@ -187,6 +192,7 @@ def test_resumed_grid_skips_finished_runs(tmp_path):
      "arm a: train: --seed is set by the grid"),
     ({"reference": "c"}, "reference: 'c' is no arm"),
     ({"seeds": 0}, "seeds: must be >= 1"),
+    ({"comparisons": [["b", "z"]]}, "comparisons[0]: 'z' is no arm"),
     ({"colour": 1}, "unknown key 'colour'"),
     ({"arms": [{"name": "a"}, {"name": "a"}]}, "arm a: named twice"),
     ({"arms": [{"name": "a", "evaluations": {"x": ["--out", "d"]}}]},
