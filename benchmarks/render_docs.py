@@ -839,6 +839,25 @@ PENDING = {
 
 
 
+# Learning grids (benchmarks/learn_grid.py; issues 21, 22, 23). Not registered until
+# the lead's run has committed its summary (bash benchmarks/gpu_results.sh NAME, which
+# writes $OUT/grid_NAME_gpu.json; on the CPU python benchmarks/learn_grid.py
+# benchmarks/grids/NAME.yaml writes benchmarks/results/grid_NAME_cpu.json). To turn one
+# on: ``block(name, *sources)(fn)`` for its row of ``GRIDS`` (or the _cpu file) and
+# replace its ``<!-- pending: render NAME ... -->`` line in docs/RESULTS.md by the two
+# markers.
+def _grid_table(data):
+    import learn_grid
+
+    return "\n\n".join([*(learn_grid.markdown(d) for d in data.values()),
+                         captions(data)])
+
+
+#: name -> (render function, sources) of the learning grids, registered once they exist.
+GRIDS = {f"grid_{g}": (_grid_table, (f"{RESULTS}/grid_{g}_gpu.json",))
+         for g in ("traffic_speed", "multi_uav", "quadrotor")}
+
+
 # Several UAVs per world (benchmarks/bench_multi.py). To be registered once the lead's
 # run has written the JSON: @block("multi_cpu", f"{RESULTS}/multi_cpu.json") (and
 # multi_gpu), with the markers <!-- render:multi_cpu --> … in benchmarks/README.md.
