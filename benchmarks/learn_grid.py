@@ -427,11 +427,13 @@ def run_jobs(todo: Sequence[Job], jobs: int = 1, time_limit: float | None = None
         print(f"{job.arm.name} s{job.seed}: {r['status']} (rc {r['rc']}, "
               f"{r['wall_s']:.0f} s since start; log {r['log']})", flush=True)
 
+    pool = ThreadPoolExecutor(jobs)
     try:
-        with ThreadPoolExecutor(jobs) as pool:
-            list(pool.map(one, todo))
-    except KeyboardInterrupt:
+        list(pool.map(one, todo))
+    except KeyboardInterrupt:  # stop the runs (they resume next time); summarise
         runner.stop()
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
     return statuses
 
 

@@ -216,3 +216,20 @@ def test_missing_and_non_yaml_files(tmp_path):
     bad.write_text("name: [\n")
     with pytest.raises(ConfigError, match="not YAML"):
         lg.load_grid(bad)
+
+
+def test_time_limit_interrupts_and_a_rerun_resumes(tmp_path):
+    grid = lg.load_grid(_grid_file(tmp_path, seeds=1))
+    runs = tmp_path / "runs"
+    fake = tmp_path / "slowpython"  # writes its config, then trains "forever"
+    fake.write_text(f"#!{sys.executable}\nimport sys, time\nfrom pathlib import Path\n"
+                    "a = sys.argv[1:]\nrun = Path(a[a.index('--run-dir') + 1])\n"
+                    "run.mkdir(parents=True, exist_ok=True)\n"
+                    "(run / 'config.yaml').write_text('env: {}\\n')\ntime.sleep(60)\n")
+    fake.chmod(fake.stat().st_mode | stat.S_IEXEC)
+    jobs = lg.jobs_of(grid, runs)
+    statuses = lg.run_jobs(jobs, 2, time_limit=1.0, python=str(fake))
+    assert {v["status"] for v in statuses.values()} == {"stopped"}, statuses
+    assert max(v["wall_s"] for v in statuses.values()) < 20
+    assert all(not lg.job_done(j) for j in jobs)
+    assert lg.train_command(jobs[0])[2:4] == ["uavjax.train", "--resume"]
