@@ -18,7 +18,8 @@
 # Then, here: copy grid_<name>_gpu.json into benchmarks/results/, register its block in
 # benchmarks/render_docs.py (GRIDS there), put its markers in docs/RESULTS.md (its
 # "pending" line) and run python benchmarks/render_docs.py.
-# The same on a CPU: python benchmarks/learn_grid.py benchmarks/grids/<name>.yaml --jobs 2
+# The same on a CPU (one run at a time; writes benchmarks/results/grid_<name>_cpu.json):
+#   python benchmarks/learn_grid.py benchmarks/grids/<name>.yaml --jobs 1
 set -u
 mode=${1:?usage: gpu_results.sh traffic_speed|multi_uav|quadrotor|all [SECONDS] [JOBS]}
 limit=${2:-540}

@@ -72,7 +72,15 @@ from uavjax.pipeline.runs import (  # noqa: E402
     EVAL_FILE,
     EVAL_TRIALS_FILE,
 )
-from uavjax.tables import MISSING, ci, comparison_line, metric_cell, num, sr_cell, table  # noqa: E402,E501
+from uavjax.tables import (  # noqa: E402
+    MISSING,
+    ci,
+    comparison_line,
+    metric_cell,
+    num,
+    sr_cell,
+    table,
+)
 
 #: Files an extra evaluation writes (``python -m uavjax.evaluate --out``).
 EVALUATION_FILE, EVALUATION_TRIALS = "evaluation.json", "trials.jsonl"
@@ -134,6 +142,11 @@ def _args(value: Any, where: str) -> tuple[str, ...]:
             return tuple(shlex.split(value))
         except ValueError as e:
             raise ConfigError(f"{where}: {e}") from None
+    flags = value if isinstance(value, list) else []
+    read_as = [v for v in flags if isinstance(v, bool)]
+    if read_as:
+        raise ConfigError(f"{where}: a flag read as {read_as[0]}: quote it (YAML reads "
+                          "on, off, yes, no as true or false)")
     if isinstance(value, list) and all(isinstance(v, (str, int, float)) for v in value):
         return tuple(str(v) for v in value)
     raise ConfigError(f"{where}: must be a list of flags or one string, got "
@@ -148,8 +161,8 @@ def _evaluations(value: Any, where: str) -> dict[str, tuple[str, ...]]:
     out = {}
     for name, flags in value.items():
         if not isinstance(name, str) or not NAME.match(name):
-            raise ConfigError(f"{where}: bad evaluation name {name!r} (letters, digits, "
-                              "_ . -)")
+            raise ConfigError(f"{where}: bad evaluation name {name!r} (letters, "
+                              "digits, _ . -)")
         out[name] = _args(flags, f"{where}.{name}")
         if any(f.split("=")[0] == "--out" for f in out[name]):
             raise ConfigError(f"{where}.{name}: --out is set by the grid (the run's "
@@ -209,15 +222,16 @@ def load_grid(path: str | Path) -> Grid:
     arms, names = [], set()
     for i, a in enumerate(raw_arms):
         if not isinstance(a, dict):
-            raise ConfigError(f"{path}: arms[{i}]: must be a mapping with name and train")
+            raise ConfigError(f"{path}: arms[{i}]: must be a mapping with name and "
+                              "train")
         aname = a.get("name")
         if not isinstance(aname, str) or not NAME.match(aname):
-            raise ConfigError(f"{path}: arms[{i}].name: required, letters, digits, _ . - "
-                              f"(got {aname!r})")
+            raise ConfigError(f"{path}: arms[{i}].name: required, letters, digits, "
+                              f"_ . - (got {aname!r})")
         unknown = sorted(set(a) - ARM_KEYS)
         if unknown:
-            raise ConfigError(f"{path}: arm {aname}: unknown key {unknown[0]!r} (known: "
-                              f"{', '.join(sorted(ARM_KEYS))})")
+            raise ConfigError(f"{path}: arm {aname}: unknown key {unknown[0]!r} "
+                              f"(known: {', '.join(sorted(ARM_KEYS))})")
         if aname in names:
             raise ConfigError(f"{path}: arm {aname}: named twice")
         names.add(aname)
@@ -231,8 +245,9 @@ def load_grid(path: str | Path) -> Grid:
 
     def check_row(value: Any, where: str) -> str:
         if value not in rows:
-            raise ConfigError(f"{path}: {where}: {value!r} is no arm (or arm/evaluation) "
-                              f"of the grid (rows: {', '.join(sorted(rows))})")
+            raise ConfigError(f"{path}: {where}: {value!r} is no arm (or "
+                              f"arm/evaluation) of the grid (rows: "
+                              f"{', '.join(sorted(rows))})")
         return value
 
     ref = data.get("reference")
@@ -467,7 +482,8 @@ def _trial_lines(path: Path) -> list[dict[str, Any]]:
     return out
 
 
-def per_uav(trials: Sequence[Mapping[str, Any]], num_uavs: int) -> dict[str, Any] | None:
+def per_uav(trials: Sequence[Mapping[str, Any]], num_uavs: int
+            ) -> dict[str, Any] | None:
     """Several UAVs per world: the SR of each UAV slot and the share of worlds where
     every UAV arrived, from the per-trial records (world major: trial i is UAV
     ``i mod M`` of world ``i div M``); None for one UAV or no records."""
@@ -480,7 +496,8 @@ def per_uav(trials: Sequence[Mapping[str, Any]], num_uavs: int) -> dict[str, Any
     ok = ok[:worlds * num_uavs]
     slot = [sum(ok[w * num_uavs + u] for w in range(worlds)) / worlds
             for u in range(num_uavs)]
-    every = sum(all(ok[w * num_uavs:(w + 1) * num_uavs]) for w in range(worlds)) / worlds
+    every = sum(all(ok[w * num_uavs:(w + 1) * num_uavs])
+                for w in range(worlds)) / worlds
     return {"num_uavs": num_uavs, "worlds": worlds, "sr_per_uav": slot,
             "all_arrived_rate": every}
 
@@ -588,7 +605,8 @@ def summarize_grid(grid: Grid, results: Mapping[str, Mapping[str, Mapping[str, A
                 slots = [per_seed[s]["sr_per_uav"] for s in entry["seeds"]
                          if "sr_per_uav" in per_seed[s]]
                 if slots:
-                    entry["sr_per_uav_mean"] = [sum(v) / len(v) for v in zip(*slots, strict=True)]
+                    entry["sr_per_uav_mean"] = [sum(v) / len(v)
+                                                for v in zip(*slots, strict=True)]
                 if ref is not None and name != grid.reference:
                     vs = {"sr": compare_paired(per_seed, ref, "sr")}
                     if uav:
@@ -655,10 +673,9 @@ def _uav_cell(entry: Mapping[str, Any]) -> str:
 
 
 def _per_seed_cell(entry: Mapping[str, Any]) -> str:
-    row = entry["row"]
-    return " · ".join(f"{row['per_seed'][s]['sr']:.2f} "
-                      f"{ci(row['per_seed'][s]['sr_low'], row['per_seed'][s]['sr_high'])}"
-                      for s in row["seeds"])
+    per = entry["row"]["per_seed"]
+    return " · ".join(f"{per[s]['sr']:.2f} {ci(per[s]['sr_low'], per[s]['sr_high'])}"
+                      for s in entry["row"]["seeds"])
 
 
 def markdown(data: Mapping[str, Any]) -> str:
@@ -689,9 +706,9 @@ def markdown(data: Mapping[str, Any]) -> str:
             cells += [_uav_cell(v), MISSING if every is None else num(every["mean"])]
         body.append(cells)
     trials = sorted({r["trials"] for v in rows.values() for r in v["runs"].values()})
-    parts = [f"**{data['title']}** ({', '.join(map(str, trials))} evaluation trials per "
-             "run; SR per run with its 95 % Wilson interval; across seeds the mean, its "
-             "95 % t interval and the sample sd)",
+    parts = [f"**{data['title']}** ({', '.join(map(str, trials))} evaluation "
+             "trials per run; SR per run with its 95 % Wilson interval; across seeds "
+             "the mean, its 95 % t interval and the sample sd)",
              table(header, body, "lrllrrr" + ("rr" if multi else ""))]
     lines = []
     for c in data.get("comparisons", []):

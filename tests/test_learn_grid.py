@@ -164,10 +164,10 @@ def test_resumed_grid_skips_finished_runs(tmp_path):
     fake.write_text(FAKE_TRAINER.format(python=sys.executable, calls=str(calls),
                                         eval=_eval(0.5)))
     fake.chmod(fake.stat().st_mode | stat.S_IEXEC)
-    _write_run(runs / "a" / "s0", _eval(0.5))                       # done
-    _write_run(runs / "b" / "s0", _eval(0.5))                       # trained, eval-rand due
-    (runs / "a" / "s1").mkdir(parents=True)                         # killed, no config
-    (runs / "b" / "s1").mkdir(parents=True)                         # killed after config
+    _write_run(runs / "a" / "s0", _eval(0.5))  # done
+    _write_run(runs / "b" / "s0", _eval(0.5))  # trained, eval-rand due
+    (runs / "a" / "s1").mkdir(parents=True)  # killed, no config
+    (runs / "b" / "s1").mkdir(parents=True)  # killed after its config
     (runs / "b" / "s1" / "config.yaml").write_text("env: {}\n")
     jobs = lg.jobs_of(grid, runs)
     todo = [j for j in jobs if not lg.job_done(j)]
@@ -176,7 +176,8 @@ def test_resumed_grid_skips_finished_runs(tmp_path):
     assert all(v["status"] == "done" for v in statuses.values()), statuses
     lines = sorted(calls.read_text().splitlines())
     assert len(lines) == 4
-    assert any(f"uavjax.train --resume --run-dir {runs / 'b' / 's1'}" in x for x in lines)
+    resumed = f"uavjax.train --resume --run-dir {runs / 'b' / 's1'}"
+    assert any(resumed in x for x in lines)
     fresh = [x for x in lines if "--seed 1" in x]
     assert len(fresh) == 1 and "--total-episodes 2" in fresh[0]
     assert sum("uavjax.evaluate" in x and "--randomize on" in x for x in lines) == 2
@@ -192,6 +193,8 @@ def test_resumed_grid_skips_finished_runs(tmp_path):
      "arm a: train: --seed is set by the grid"),
     ({"reference": "c"}, "reference: 'c' is no arm"),
     ({"seeds": 0}, "seeds: must be >= 1"),
+    ({"evaluations": {"nominal": ["--randomize", False]}},
+     "evaluations.nominal: a flag read as False: quote it"),
     ({"comparisons": [["b", "z"]]}, "comparisons[0]: 'z' is no arm"),
     ({"colour": 1}, "unknown key 'colour'"),
     ({"arms": [{"name": "a"}, {"name": "a"}]}, "arm a: named twice"),
