@@ -236,3 +236,22 @@ def test_time_limit_interrupts_and_a_rerun_resumes(tmp_path):
     assert max(v["wall_s"] for v in statuses.values()) < 20
     assert all(not lg.job_done(j) for j in jobs)
     assert lg.train_command(jobs[0])[2:4] == ["uavjax.train", "--resume"]
+
+
+def test_render_block_of_a_summary(tmp_path):
+    import render_docs as rd
+
+    grid = lg.load_grid(_grid_file(tmp_path))
+    runs = tmp_path / "runs"
+    for seed, (sa, sb) in enumerate([(0.5, 0.7), (0.6, 0.85), (0.7, 0.85)]):
+        _write_run(runs / "a" / f"s{seed}", _eval(sa))
+        _write_run(runs / "b" / f"s{seed}", _eval(sb))
+    prov = {"commit": "abc1234", "device": "gpu:NVIDIA H100", "versions": {"jax": "x"},
+            "date": "2026-12-17", "command": "python benchmarks/learn_grid.py g.yaml"}
+    data = {**lg.summary(grid, runs), "provenance": prov}
+    name, (fn, sources) = next(iter(rd.GRIDS.items()))
+    assert name == "grid_traffic_speed" and sources[0].endswith("_gpu.json")
+    md = fn({"benchmarks/results/grid_toy_gpu.json": data})
+    assert md.startswith("**Toy grid** (20 evaluation trials per run")
+    assert "| a | 3 | 0.60 [0.35, 0.85], sd 0.10 | 0.50 [0.30, 0.70] · " in md
+    assert "Source: `benchmarks/results/grid_toy_gpu.json` · uavjax abc1234" in md
