@@ -3,6 +3,8 @@
 # at 0, 2, 5 and 10 m/s (speed 0: the same boxes, hovering), seeds 0 1,
 # side by side on one GPU; each run ends with its 100-trial evaluation (SR in
 # RUN_DIR/eval). Then the env-step benchmark with 0, 32, 128 movers.
+# (The learning result with 5 seeds and intervals: bash benchmarks/gpu_results.sh
+# traffic_speed, benchmarks/grids/traffic_speed.yaml.)
 # Usage: OUT=dir bash benchmarks/gpu_worlds.sh [seconds per run, default 480]
 set -u
 . benchmarks/gpu_env.sh

@@ -21,7 +21,9 @@ Each run is what a user runs: ``python -m uavjax.train <grid train> <arm train> 
 --run-dir RUNS/<arm>/s<S> --no-progress`` (its log beside it, ``s<S>.log``), then per
 evaluation ``python -m uavjax.evaluate RUN --out RUN/eval-<name> <flags>``. A run with
 an ``eval.json`` (an evaluation with its ``evaluation.json``) is done and skipped; one
-killed midway is continued with ``--resume``. ``--jobs N`` runs N side by side.
+killed midway is continued with ``--resume`` (from its own ``config.yaml``: an arm's
+flags changed since do not reach a started run; delete its directory to start again).
+``--jobs N`` runs N side by side; ``--time-limit S`` interrupts them after S seconds.
 
 The summary JSON (provenance: commit, device, versions, date, command) holds per run its
 final evaluation (SR with its 95 % Wilson interval, weighted ASS, mean steps, the failure
