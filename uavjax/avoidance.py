@@ -8,8 +8,15 @@
 * **Flag sources**: none (always 0), the expert rule below (an upper bound for
   ablations), or any callable mapping the last ``history`` feature vectors ``[5, F]`` to
   P(avoidance) — the trained classifier of the -H models — thresholded at 0.5.
-* **Leaving** (paper §3.3): once set, f stays 1 while an obstacle is within
-  ``leave_range`` of a horizontal sensor, and returns to 0 when none is (``latch``).
+* **Leaving** (paper §3.3), ``leave``: once set, f stays 1 while an obstacle is within
+  ``leave_range`` of a horizontal sensor, and returns to 0 when none is (``latch``, the
+  default); or f stays 1 until the straight horizontal path to the target is clear within
+  ``clear_lookahead`` on ``clear_steps`` consecutive steps (``clear_path``: f is 0 from
+  the k-th clear step on). ``latch: false`` holds nothing: f is the verdict of the step.
+  ``max_steps`` (0: no limit) caps the avoidance state at that many consecutive steps;
+  after the cap f stays 0 until the source's verdict has been "normal" for a step, so a
+  source that keeps saying "avoid" cannot hold it. Issue 24: the latch keeps f on for
+  about half of urban's steps, and r_sec can then be farmed (SPEC §6).
 * **Expert rule** (paper fig. 4): with the true scene, the UAV is avoiding when an
   obstacle blocks the straight horizontal path towards the target within
   ``expert_lookahead`` and is too tall to clear by a climb of ``expert_climb`` metres:
@@ -29,11 +36,12 @@
 from __future__ import annotations
 
 import dataclasses
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 
-from uavjax.config import bounded
+from uavjax.config import ConfigError, bounded
 from uavjax.raycast import cast_rays
 from uavjax.scenes import Scene
 from uavjax.sensors import (
@@ -44,6 +52,8 @@ from uavjax.sensors import (
 )
 
 AVOIDANCE_SOURCES = ("none", "expert", "classifier")
+#: How the avoidance state ends (``AvoidanceConfig.leave``).
+LEAVE_RULES = ("latch", "clear_path")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -64,6 +74,53 @@ class AvoidanceConfig:
     bearing_reading: bool = bounded(
         True, doc="the classifier's feature vectors end with the range along the "
         "target's bearing (uavjax.sensors.bearing_reading)")
+    leave: str = bounded("latch", choices=LEAVE_RULES,
+                         doc="latch (no obstacle near) | clear_path (way to the target "
+                         "clear on clear_steps consecutive steps)")
+    clear_lookahead: float = bounded(25.0, 0.0, lo_open=True,
+                                     doc="clear_path: no obstacle this far ahead (m)")
+    clear_steps: int = bounded(3, 1, 10_000, doc="clear_path: consecutive clear steps")
+    max_steps: int = bounded(0, 0, doc="at most this many consecutive steps in the "
+                             "avoidance state (0: no limit)")
+
+    def __post_init__(self) -> None:
+        if self.leave == "clear_path" and not self.latch:
+            raise ConfigError("avoidance.leave: 'clear_path' holds f until the way is "
+                              "clear; it needs avoidance.latch: true")
+
+    @property
+    def counts_clear(self) -> bool:
+        """Whether the flag keeps a count of consecutive clear steps (static)."""
+        return self.source != "none" and self.leave == "clear_path" and self.latch
+
+    @property
+    def counts_duration(self) -> bool:
+        """Whether the flag keeps the avoidance state's duration (static)."""
+        return self.source != "none" and self.max_steps > 0
+
+
+class FlagState(NamedTuple):
+    """The flag f ``[]`` bool and the counters the leave rule keeps (None when unused).
+
+    Attributes:
+      flag: f after this step.
+      clear_count: ``[]`` int32, consecutive steps in the state with a clear path
+        (``leave: clear_path``), else None.
+      duration: ``[]`` int32, consecutive steps the state held, before the cap
+        (``max_steps > 0``), else None.
+    """
+
+    flag: jax.Array
+    clear_count: jax.Array | None = None
+    duration: jax.Array | None = None
+
+
+def initial_flag_state(cfg: AvoidanceConfig) -> FlagState:
+    """f = 0 and the counters at 0 (those ``cfg`` keeps)."""
+    zero = jnp.zeros((), jnp.int32)
+    return FlagState(flag=jnp.zeros((), bool),
+                     clear_count=zero if cfg.counts_clear else None,
+                     duration=zero if cfg.counts_duration else None)
 
 
 def signed_angle_deg(heading: jax.Array, vec: jax.Array) -> jax.Array:
@@ -113,3 +170,42 @@ def update_flag(prev: jax.Array, says_avoid: jax.Array, horizontal: jax.Array,
     near = jnp.min(horizontal) < cfg.leave_range
     keep = prev & near if cfg.latch else jnp.zeros((), bool)
     return says_avoid | keep
+
+
+def path_clear(scene: Scene, position: jax.Array, target: jax.Array,
+               cfg: AvoidanceConfig) -> jax.Array:
+    """``[]`` bool: no obstacle of ``scene`` on the straight horizontal path from
+    ``position`` towards ``target`` within ``clear_lookahead`` (nor before the target,
+    when it is nearer). True straight above or below the target."""
+    x_axis = jnp.array([1.0, 0.0, 0.0])  # any: the verdict is True straight above
+    direction, dist = horizontal_direction(position, target, x_axis)
+    look = jnp.minimum(cfg.clear_lookahead, dist)
+    hit = cast_rays(scene, position, direction[None], cfg.clear_lookahead)[0]
+    return (hit >= look) | (dist <= MIN_HORIZONTAL)
+
+
+def next_flag(prev: FlagState, says_avoid: jax.Array, horizontal: jax.Array,
+              clear: jax.Array | None, cfg: AvoidanceConfig) -> FlagState:
+    """The flag and its counters after this step (the leave rule ``cfg.leave``, the cap
+    ``cfg.max_steps``; both static).
+
+    Args:
+      prev: the state after the previous step (:func:`initial_flag_state` at reset).
+      says_avoid: ``[]`` bool, this step's verdict of the source.
+      horizontal: ``[7]`` horizontal range readings (m) (``latch``).
+      clear: ``[]`` bool, :func:`path_clear` at this step (``clear_path``), else None.
+    """
+    if cfg.source == "none":
+        return initial_flag_state(cfg)
+    count = None
+    if cfg.counts_clear:
+        count = jnp.where(prev.flag & clear, prev.clear_count + 1, 0)
+        held = says_avoid | (prev.flag & (count < cfg.clear_steps))
+        count = jnp.where(held, count, 0)
+    else:
+        held = update_flag(prev.flag, says_avoid, horizontal, cfg)
+    if not cfg.counts_duration:
+        return FlagState(flag=held, clear_count=count)
+    duration = jnp.where(held, prev.duration + 1, 0)
+    return FlagState(flag=held & (duration <= cfg.max_steps), clear_count=count,
+                     duration=duration)

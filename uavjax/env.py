@@ -27,6 +27,9 @@ Observations (SPEC §4), with φ = [heading (3), velocity / v_max (3)] and
 Beyond the paper, ``obs_target_height: true`` appends Δz / ceiling to ζ: the paper's
 observation says nothing about the target's height, so with a 10 m arrival radius and
 targets 5–40 m high a memoryless policy cannot know whether to climb or descend.
+``obs_bearing_reading: true`` appends the range along the target's bearing / range
+(``sensors.bearing_reading``) to the features, before the flag: a control that gives a
+baseline the reading the expert rule and the classifier use (issue 24).
 
 Episodes end (``done``) on arrival within ``arrival_radius``, collision or leaving the
 arena; ``truncated`` marks the time-out after ``max_steps`` (not a terminal state).
@@ -69,6 +72,7 @@ from uavjax.env_stages import (
     Sensing,
     Stages,
     arrived_along,
+    avoidance_path_clear,
     avoidance_update,
     avoidance_verdict,
     broad_phase_grid,
@@ -107,6 +111,9 @@ class EnvConfig:
     random_scene: bool = bounded(False, doc="draw a fresh scene every episode")
     obs_target_height: bool = bounded(
         False, doc="beyond the paper: append Δz / ceiling (target minus UAV altitude)")
+    obs_bearing_reading: bool = bounded(
+        False, doc="beyond the paper: append the range along the target's bearing / "
+        "range (the classifier's extra reading) to the observation")
     num_uavs: int = bounded(
         1, 1, 4096, doc="UAVs per world (uavjax.multi; 1: this single-UAV env)")
     multi: MultiConfig = dataclasses.field(default_factory=MultiConfig)
@@ -118,6 +125,13 @@ class EnvConfig:
     avoidance: AvoidanceConfig = dataclasses.field(default_factory=AvoidanceConfig)
 
     def __post_init__(self) -> None:
+        av = self.avoidance
+        if av.counts_clear and av.clear_lookahead > self.sensors.range:
+            raise ConfigError(f"avoidance.clear_lookahead: {av.clear_lookahead} m is "
+                              f"beyond the sensors' range ({self.sensors.range} m)")
+        if self.num_uavs > 1 and (av.leave != "latch" or av.max_steps > 0):
+            raise ConfigError("avoidance.leave / max_steps: several UAVs per world "
+                              "(num_uavs > 1) take the latch without a cap only")
         if self.num_uavs > 1:  # uavjax.multi: one shared scene, UAVs placed apart
             if self.random_scene:
                 raise ConfigError("random_scene: not with several UAVs per world "
@@ -179,6 +193,10 @@ class SimState:
     # newest first [k_max + 1, C], and this episode's k [] int32; else None.
     cmd_queue: jax.Array | None = None
     latency: jax.Array | None = None
+    # The leave rule's counters (avoidance.FlagState): consecutive clear steps
+    # (leave: clear_path) and the avoidance state's duration (max_steps > 0); else None.
+    clear_count: jax.Array | None = None
+    avoid_steps: jax.Array | None = None
 
 
 @struct.dataclass
@@ -302,9 +320,12 @@ def build_env(cfg: EnvConfig, *, classifier: Classifier | None = None,
     sc, dc, rc, ac = cfg.sensors, cfg.dynamics, cfg.rewards, cfg.avoidance
     if classifier_inputs is None:
         classifier_inputs = ac.source == "classifier"
+    # With the reading in the observation, the classifier's vector has it already.
     layout = ObsLayout(depth=cfg.obs == "depth", encoder=encoder,
                        target_height=cfg.obs_target_height,
-                       bearing=ac.bearing_reading and classifier_inputs)
+                       bearing=(ac.bearing_reading and classifier_inputs
+                                and not cfg.obs_bearing_reading),
+                       obs_bearing=cfg.obs_bearing_reading)
     ctbr = dc.action == "ctbr"
     sensed = feature_size(layout, sc)  # the classifier's history keeps these
     size = sensed + 6 * int(ctbr)
@@ -378,8 +399,9 @@ def build_env(cfg: EnvConfig, *, classifier: Classifier | None = None,
                        init_distance, k_sense, noise)
         history = jnp.broadcast_to(seen.history_features, (ac.history, history_size))
         says = avoidance_verdict(scene, start, target, history, ac, classifier)
-        avoid = avoidance_update(no_avoidance(), says, start, d.heading, target,
-                                 seen.readings[sensors_lib.HORIZONTAL], ac)
+        avoid = avoidance_update(no_avoidance(ac), says, start, d.heading, target,
+                                 seen.readings[sensors_lib.HORIZONTAL], ac,
+                                 avoidance_path_clear(local.scene, start, target, ac))
         sim = SimState(dyn=d, v_cmd=jnp.zeros(dc.command_size), target=target,
                        init_distance=init_distance, steps=jnp.zeros((), jnp.int32),
                        flag=avoid.flag, sec_target=avoid.sec_target,
@@ -387,7 +409,8 @@ def build_env(cfg: EnvConfig, *, classifier: Classifier | None = None,
                        episode_return=jnp.zeros(()), key=k_next,
                        scene=scene_drawn if cfg.random_scene else None,
                        mover_phase=phase, params=params, noise=noise,
-                       cmd_queue=queue, latency=latency)
+                       cmd_queue=queue, latency=latency, clear_count=avoid.clear_count,
+                       avoid_steps=avoid.duration)
         return State(sim=sim, obs=with_flag(features(seen, d), avoid.flag, use_flag),
                      reward=jnp.zeros(()), done=jnp.zeros((), bool),
                      truncated=jnp.zeros((), bool), metrics=reset_metrics(),
@@ -419,16 +442,19 @@ def build_env(cfg: EnvConfig, *, classifier: Classifier | None = None,
                        sim.init_distance, k_sense, sim.noise)
         history = jnp.concatenate([sim.history[1:], seen.history_features[None]])
         says = avoidance_verdict(scene, p1, sim.target, history, ac, classifier)
-        avoid = avoidance_update(Avoidance(sim.flag, sim.sec_target, sim.sec_exists),
+        avoid = avoidance_update(Avoidance(sim.flag, sim.sec_target, sim.sec_exists,
+                                           sim.clear_count, sim.avoid_steps),
                                  says, p1, d.heading, sim.target,
-                                 seen.readings[sensors_lib.HORIZONTAL], ac)
+                                 seen.readings[sensors_lib.HORIZONTAL], ac,
+                                 avoidance_path_clear(local.scene, p1, sim.target, ac))
         reward, terms = step_rewards(p0, p1, d.heading, sim.target, seen.navigation,
                                      avoid, events, rc)
         end = termination(events, sim.steps + 1, cfg.max_steps)
         new_sim = sim.replace(dyn=d, v_cmd=v_cmd, steps=sim.steps + 1, flag=avoid.flag,
                               sec_target=avoid.sec_target, sec_exists=avoid.sec_exists,
                               history=history, episode_return=sim.episode_return + reward,
-                              key=k_next, cmd_queue=queue)
+                              key=k_next, cmd_queue=queue, clear_count=avoid.clear_count,
+                              avoid_steps=avoid.duration)
         metrics = step_metrics(terms, events, end.truncated, avoid.flag, nonfinite,
                                seen.overflow | hit.overflow)
         return State(sim=new_sim, obs=with_flag(features(seen, d), avoid.flag, use_flag),

@@ -19,8 +19,8 @@ One step, top to bottom (``build_env``'s ``step``):
    :func:`arrived_along` → :class:`Events`;
 4. :func:`sense`: range sensors, depth camera and encoder, φ and ζ (:func:`navigation`),
    the bearing reading → :class:`Sensing`;
-5. :func:`avoidance_verdict` and :func:`avoidance_update`: the flag f and the
-   secondary target (:class:`Avoidance`);
+5. :func:`avoidance_verdict`, :func:`avoidance_path_clear` and
+   :func:`avoidance_update`: the flag f and the secondary target (:class:`Avoidance`);
 6. :func:`step_rewards`, :func:`termination`, :func:`step_metrics`.
 
 Static choices (depth or sensors, encoder, bearing reading, avoidance source, grid or
@@ -59,10 +59,13 @@ from flax import struct
 from uavjax import sensors as sensors_lib
 from uavjax.avoidance import (
     AvoidanceConfig,
+    FlagState,
     expert_says_avoid,
+    initial_flag_state,
+    next_flag,
+    path_clear,
     select_secondary,
     signed_angle_deg,
-    update_flag,
 )
 from uavjax.collision import box_sdf, cylinder_sdf, swept_sphere
 from uavjax.dynamics import DynamicsConfig
@@ -246,23 +249,27 @@ class ObsLayout(NamedTuple):
       encoder: ``[H, W] -> [40]`` depth code; None: the raster itself stands in.
       target_height: ζ ends with Δz / ceiling.
       bearing: the classifier's vector ends with the bearing reading / range.
+      obs_bearing: the observation's features end with the bearing reading / range
+        (``EnvConfig.obs_bearing_reading``, a control for the -H models; issue 24).
     """
 
     depth: bool = False
     encoder: Encoder | None = None
     target_height: bool = False
     bearing: bool = False
+    obs_bearing: bool = False
 
 
 def feature_size(layout: ObsLayout, cfg: SensorConfig) -> int:
-    """The observation's features (without flag or bearing reading): ``F``."""
+    """The observation's features (without flag or the classifier's bearing reading):
+    ``F``."""
     if layout.depth:
         code = CODE_SIZE if layout.encoder is not None else (cfg.depth_height
                                                               * cfg.depth_width)
         size = 1 + code + NAV_SIZE
     else:
         size = NUM_RANGE + NAV_SIZE
-    return size + int(layout.target_height)
+    return size + int(layout.target_height) + int(layout.obs_bearing)
 
 
 class Navigation(NamedTuple):
@@ -365,10 +372,13 @@ def sense(scene: Scene, local: LocalScene, position: jax.Array, heading: jax.Arr
         feats = jnp.concatenate([readings[:1] / cfg.range, code, nav.phi, nav.zeta])
     else:
         feats = jnp.concatenate([readings / cfg.range, nav.phi, nav.zeta])
-    size = feats.shape[0]
-    if layout.bearing:
+    if layout.bearing or layout.obs_bearing:
         bearing = sensors_lib.bearing_reading(local.scene, position, heading, target, cfg,
                                               jax.random.fold_in(k_range, 1))
+    if layout.obs_bearing:
+        feats = jnp.concatenate([feats, bearing[None] / cfg.range])
+    size = feats.shape[0]
+    if layout.bearing:
         feats = jnp.concatenate([feats, bearing[None] / cfg.range])
     vec = jnp.nan_to_num(feats.astype(jnp.float32), nan=0.0, posinf=1.0, neginf=-1.0)
     return Sensing(features=vec[:size], history_features=vec, readings=readings,
@@ -387,17 +397,34 @@ def with_flag(features: jax.Array, flag: jax.Array, use_flag: bool) -> jax.Array
 
 class Avoidance(NamedTuple):
     """The avoidance state (SPEC §6): ``flag []`` bool, ``sec_target [3]``, and
-    ``sec_exists []`` bool (whether a horizontal sensor was free to pick it)."""
+    ``sec_exists []`` bool (whether a horizontal sensor was free to pick it); the leave
+    rule's counters ``clear_count``, ``duration`` (``avoidance.FlagState``; None unless
+    the config keeps them)."""
 
     flag: jax.Array
     sec_target: jax.Array
     sec_exists: jax.Array
+    clear_count: jax.Array | None = None
+    duration: jax.Array | None = None
 
 
-def no_avoidance() -> Avoidance:
-    """The avoidance state before an episode's first verdict."""
+def no_avoidance(cfg: AvoidanceConfig | None = None) -> Avoidance:
+    """The avoidance state before an episode's first verdict (with the counters
+    ``cfg`` keeps at 0)."""
+    counts = initial_flag_state(cfg) if cfg is not None else FlagState(None)
     return Avoidance(flag=jnp.zeros((), bool), sec_target=jnp.zeros(3),
-                     sec_exists=jnp.zeros((), bool))
+                     sec_exists=jnp.zeros((), bool), clear_count=counts.clear_count,
+                     duration=counts.duration)
+
+
+def avoidance_path_clear(scene: Scene, position: jax.Array, target: jax.Array,
+                         cfg: AvoidanceConfig) -> jax.Array | None:
+    """``[]`` bool, the way to the target clear within the look-ahead
+    (``avoidance.path_clear`` on ``scene``, the local scene), when ``leave:
+    clear_path`` reads it; else None (static)."""
+    if not cfg.counts_clear:
+        return None
+    return path_clear(scene, position, target, cfg)
 
 
 def avoidance_verdict(scene: Scene, position: jax.Array, target: jax.Array,
@@ -417,18 +444,23 @@ def avoidance_verdict(scene: Scene, position: jax.Array, target: jax.Array,
 
 def avoidance_update(prev: Avoidance, says_avoid: jax.Array, position: jax.Array,
                      heading: jax.Array, target: jax.Array, horizontal: jax.Array,
-                     cfg: AvoidanceConfig) -> Avoidance:
-    """The flag after this step's verdict, and the secondary target: chosen on entering
-    avoidance, once the previous one is reached, and while there is none.
+                     cfg: AvoidanceConfig, clear: jax.Array | None = None) -> Avoidance:
+    """The flag after this step's verdict (``avoidance.next_flag``: the leave rule and
+    the cap), and the secondary target: chosen on entering avoidance, once the previous
+    one is reached, and while there is none.
 
-    ``horizontal [7]`` are the horizontal range readings (m) at ``position``.
+    ``horizontal [7]`` are the horizontal range readings (m) at ``position``; ``clear``
+    is :func:`avoidance_path_clear` there (``leave: clear_path``).
     """
-    flag = update_flag(prev.flag, says_avoid, horizontal, cfg)
+    fs = next_flag(FlagState(prev.flag, prev.clear_count, prev.duration), says_avoid,
+                   horizontal, clear, cfg)
+    flag = fs.flag
     new_sec, new_ok = select_secondary(position, heading, target, horizontal, cfg)
     reached = jnp.linalg.norm((prev.sec_target - position)[:2]) < cfg.sec_reached_radius
     renew = (flag & ~prev.flag) | reached | ~prev.sec_exists
     return Avoidance(flag=flag, sec_target=jnp.where(renew, new_sec, prev.sec_target),
-                     sec_exists=jnp.where(renew, new_ok, prev.sec_exists))
+                     sec_exists=jnp.where(renew, new_ok, prev.sec_exists),
+                     clear_count=fs.clear_count, duration=fs.duration)
 
 
 # --------------------------------------------------------------------------- outcome
@@ -443,11 +475,15 @@ def step_rewards(p0: jax.Array, p1: jax.Array, heading: jax.Array, target: jax.A
     at ``p1``; ``avoid``: the avoidance state after the step.
     """
     s_yaw = signed_angle_deg(heading, avoid.sec_target - p1)
+    sec_dist = {}
+    if cfg.sec_kind == "progress":  # horizontal, as the secondary target is reached
+        sec_dist = {"sec_dist_before": jnp.linalg.norm((avoid.sec_target - p0)[:2]),
+                    "sec_dist_after": jnp.linalg.norm((avoid.sec_target - p1)[:2])}
     reward, terms = step_reward(
         yaw_deg=nav.yaw, distance=nav.distance, dz=p1[2] - target[2], s_yaw_deg=s_yaw,
         has_sec_target=avoid.sec_exists, avoiding=avoid.flag,
         dist_before=jnp.linalg.norm(target - p0), arrived=events.arrived,
-        collided=events.collided, out_of_range=events.out_of_range, cfg=cfg)
+        collided=events.collided, out_of_range=events.out_of_range, cfg=cfg, **sec_dist)
     return jnp.nan_to_num(reward, nan=0.0, posinf=0.0, neginf=0.0), terms
 
 

@@ -113,22 +113,23 @@ def make_uav_env(scene: str | Path = "urban", obs: str = "sensors", *,
 def observation_bounds(env: Env) -> tuple[np.ndarray, np.ndarray]:
     """Per-entry ``(low, high)`` ``[obs_size]`` of an env's observation (SPEC §4).
 
-    Known ranges where the layout gives them — range readings, a raw depth raster and
-    the avoidance flag in [0, 1], heading and yaw error in [−1, 1] — and the largest
+    Known ranges where the layout gives them — range readings, a raw depth raster, the
+    bearing reading and the avoidance flag in [0, 1], heading and yaw error in [−1, 1] — and the largest
     float32 for the rest (velocity / v_max, distance ratio, Δz / ceiling, encoder codes),
     which have no hard bound.
     """
     cfg = env.config
     big = float(np.finfo(np.float32).max)
     dz = int(cfg.obs_target_height)
+    br = int(cfg.obs_bearing_reading)  # the bearing reading / range, in [0, 1]
     if cfg.obs == "depth":
-        codes = env.feature_size - 9 - dz
+        codes = env.feature_size - 9 - dz - br
         raw = codes == cfg.sensors.depth_height * cfg.sensors.depth_width
         head = [(0.0, 1.0)] + [(0.0, 1.0) if raw else (-big, big)] * codes
     else:
         head = [(0.0, 1.0)] * 12
     tail = [(-1.0, 1.0)] * 3 + [(-big, big)] * 3 + [(-big, big), (-1.0, 1.0)]
-    tail += [(-big, big)] * dz
+    tail += [(-big, big)] * dz + [(0.0, 1.0)] * br
     tail += [(0.0, 1.0)] * (env.obs_size - env.feature_size)
     low, high = np.asarray(head + tail, np.float32).T
     assert low.shape == (env.obs_size,), (low.shape, env.obs_size)

@@ -180,7 +180,9 @@ def build_multi_env(cfg: EnvConfig, *, classifier: Classifier | None = None,
         classifier_inputs = ac.source == "classifier"
     layout = ObsLayout(depth=cfg.obs == "depth", encoder=encoder,
                        target_height=cfg.obs_target_height,
-                       bearing=ac.bearing_reading and classifier_inputs)
+                       bearing=(ac.bearing_reading and classifier_inputs
+                                and not cfg.obs_bearing_reading),
+                       obs_bearing=cfg.obs_bearing_reading)
     use_flag = ac.source != "none"
     v_max = speed_limits(dc)
     radius = cfg.uav_radius

@@ -4,6 +4,16 @@ Sparse: arrival +σ, collision η, out of range η. Non-sparse per step: yaw pen
 wander penalty (eq. 4–5), height penalty (eq. 6); in the avoidance state the yaw penalty is
 replaced by the secondary-target reward r_sec (eq. 8–9).
 
+In the avoidance state (issue 24, SPEC §6 "open to change on evidence"):
+``sec_kind: paper`` (default) is eq. 8's step values μ₂ / μ₁ (fields, so a smaller μ is
+a config); ``sec_kind: progress`` pays the horizontal distance gained towards the
+secondary target this step, / ``sec_progress_scale`` — nothing for pointing at it or
+hovering, at most v_max·Δt / scale a step (0.17 with the defaults, 30 m), so its total is
+bounded by how long the state lasts (``avoidance.leave``, ``avoidance.max_steps``). When
+the secondary target is renewed on a step, both distances are to the new one.
+``sec_yaw_factor`` keeps that share of the yaw penalty in the state: 0, the paper's
+eq. 9 (removed), is the default.
+
 The default ``kind: paper`` is exactly these terms. ``kind: progress`` adds a
 potential-based shaping term F = γ_s·Φ(s′) − Φ(s) with Φ = −distance / scale (Ng et al.,
 1999); it exists because the paper's terms are all penalties but the arrival reward, so
@@ -26,6 +36,8 @@ import jax.numpy as jnp
 from uavjax.config import bounded
 
 REWARD_KINDS = ("paper", "progress")
+#: The secondary-target reward r_sec (``RewardConfig.sec_kind``).
+SEC_KINDS = ("paper", "progress")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -51,6 +63,15 @@ class RewardConfig:
     progress_scale: float = bounded(10.0, 0.0, lo_open=True,
                                     doc="Φ = −distance / scale (m), kind progress")
     progress_gamma: float = bounded(1.0, 0.0, 1.0, doc="γ_s of the shaping term")
+    sec_kind: str = bounded("paper", choices=SEC_KINDS,
+                            doc="r_sec: paper (μ₂ / μ₁ a step) | progress (distance "
+                            "gained towards the secondary target / sec_progress_scale)")
+    sec_progress_scale: float = bounded(30.0, 0.0, lo_open=True,
+                                        doc="sec_kind progress: metres gained per unit "
+                                        "reward (m)")
+    sec_yaw_factor: float = bounded(0.0, 0.0, 1.0,
+                                    doc="share of the yaw penalty kept in the avoidance "
+                                    "state (0: removed, the paper)")
 
 
 def yaw_penalty(yaw_deg: jax.Array, cfg: RewardConfig) -> jax.Array:
@@ -81,6 +102,13 @@ def secondary_reward(s_yaw_deg: jax.Array, has_target: jax.Array,
     return jnp.where(has_target, r, 0.0)
 
 
+def secondary_progress(dist_before: jax.Array, dist_after: jax.Array,
+                       has_target: jax.Array, cfg: RewardConfig) -> jax.Array:
+    """``sec_kind: progress``: (d − d′) / ``sec_progress_scale``, d and d′ the horizontal
+    distances to the secondary target before and after the step (m); 0 without one."""
+    return jnp.where(has_target, (dist_before - dist_after) / cfg.sec_progress_scale, 0.0)
+
+
 def progress_term(dist_before: jax.Array, dist_after: jax.Array,
                   cfg: RewardConfig) -> jax.Array:
     """Potential-based shaping γ·Φ(s′) − Φ(s), Φ = −d / scale (0 unless kind=progress)."""
@@ -91,8 +119,9 @@ def progress_term(dist_before: jax.Array, dist_after: jax.Array,
 
 
 def step_reward(*, yaw_deg, distance, dz, s_yaw_deg, has_sec_target, avoiding,
-                dist_before, arrived, collided, out_of_range,
-                cfg: RewardConfig) -> tuple[jax.Array, dict[str, jax.Array]]:
+                dist_before, arrived, collided, out_of_range, cfg: RewardConfig,
+                sec_dist_before=None, sec_dist_after=None
+                ) -> tuple[jax.Array, dict[str, jax.Array]]:
     """The total reward of one step and every term by name (``reward/<term>``).
 
     Normal state (eq. 7): r = r_wand + r_yaw + r_z. Avoidance state (eq. 9):
@@ -107,11 +136,26 @@ def step_reward(*, yaw_deg, distance, dz, s_yaw_deg, has_sec_target, avoiding,
       avoiding: the avoidance flag f (bool).
       dist_before: distance to the target before the step (for the progress term).
       arrived, collided, out_of_range: events of this step (bool).
+      sec_dist_before, sec_dist_after: horizontal distances to the secondary target
+        before and after the step (m); needed by ``sec_kind: progress`` only.
+
+    ``sec_kind`` and ``sec_yaw_factor`` (module docstring) change the avoidance state's
+    terms; at their defaults it is eq. 9.
     """
     failed = collided | out_of_range
+    if cfg.sec_kind == "progress":
+        if sec_dist_before is None or sec_dist_after is None:
+            raise ValueError("step_reward: sec_kind 'progress' needs sec_dist_before "
+                             "and sec_dist_after")
+        sec = secondary_progress(sec_dist_before, sec_dist_after, has_sec_target, cfg)
+    else:
+        sec = secondary_reward(s_yaw_deg, has_sec_target, cfg)
+    yaw = yaw_penalty(yaw_deg, cfg)
+    # factor 0 gives +0.0 in the state, as the paper's removed term (never −0.0)
+    kept = jnp.where(cfg.sec_yaw_factor > 0, cfg.sec_yaw_factor * yaw, 0.0)
     terms = {
-        "yaw": jnp.where(avoiding, 0.0, yaw_penalty(yaw_deg, cfg)),
-        "sec": jnp.where(avoiding, secondary_reward(s_yaw_deg, has_sec_target, cfg), 0.0),
+        "yaw": jnp.where(avoiding, kept, yaw),
+        "sec": jnp.where(avoiding, sec, 0.0),
         "wander": wander_penalty(distance, cfg),
         "height": height_penalty(dz, cfg),
         "progress": progress_term(dist_before, distance, cfg),

@@ -29,13 +29,20 @@ def policy(state):
     return jnp.clip(want - state.info["velocity"], -1, 1)
 
 
-def rollout(seed: int, **fields):
-    """Observation, reward, flag, secondary target and step terms of ``STEPS`` steps."""
-    env = make_env("urban", avoidance="expert", max_steps=STEPS + 5, **fields)
+def make(**fields):
+    """The env of the golden rollouts (``fields``: more config, for the tests)."""
+    return make_env("urban", avoidance="expert", max_steps=STEPS + 5, **fields)
+
+
+def rollout(seed: int, env=None):
+    """Observation, reward, flag, secondary target and step terms of ``STEPS`` steps,
+    then (not in the file) the UAV's position and target after each."""
+    env = make() if env is None else env
     step = jax.jit(env.step)
     reset = jax.jit(env.reset)
     s = reset(jax.random.key(seed))
-    rec = {k: [] for k in ("obs", "rew", "flag", "sec_target", *TERMS)}
+    rec = {k: [] for k in ("obs", "rew", "flag", "sec_target", *TERMS, "position",
+                           "target")}
     for i in range(STEPS):
         s = step(s, policy(s))
         if bool(s.done | s.truncated):  # a fresh episode, recorded from its first step
@@ -44,6 +51,8 @@ def rollout(seed: int, **fields):
         rec["rew"].append(s.reward)
         rec["flag"].append(s.sim.flag)
         rec["sec_target"].append(s.sim.sec_target)
+        rec["position"].append(s.info["position"])
+        rec["target"].append(s.info["target"])
         for t in TERMS:
             rec[t].append(s.metrics[f"reward/{t}"])
     return {k: np.stack([np.asarray(x) for x in v]) for k, v in rec.items()}
@@ -52,7 +61,8 @@ def rollout(seed: int, **fields):
 def main(path: str) -> None:
     out = {}
     for seed in (1, 4):
-        out.update({f"s{seed}_{k}": v for k, v in rollout(seed).items()})
+        out.update({f"s{seed}_{k}": v for k, v in rollout(seed).items()
+                    if k not in ("position", "target")})
     np.savez_compressed(path, **out)
 
 

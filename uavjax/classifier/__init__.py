@@ -277,6 +277,8 @@ def feature_names(env_cfg: Any, feature_size: int, bearing: bool) -> list[str]:
     phi = ["heading_x", "heading_y", "heading_z", "vel_x", "vel_y", "vel_z"]
     zeta = ["distance_ratio", "yaw_error"] + (["dz_ratio"] if env_cfg.obs_target_height
                                               else [])
+    # The observation's own bearing reading (obs_bearing_reading) ends its features.
+    zeta += [BEARING_FEATURE] if getattr(env_cfg, "obs_bearing_reading", False) else []
     tail = [BEARING_FEATURE] if bearing else []
     if env_cfg.obs == "depth":
         code = feature_size - 1 - len(phi) - len(zeta)

@@ -6,6 +6,7 @@ arrival_radius: 10.0      # arrival within this distance of the target (m)
 uav_radius: 0.5           # the UAV is a sphere of this radius for collisions (m)
 random_scene: false       # true: a fresh scene (from the same preset) every episode
 obs_target_height: false # beyond the paper: append Δz / ceiling to ζ (21 values)
+obs_bearing_reading: false # beyond the paper: append the range along the target's bearing
 num_uavs: 1               # UAVs per world (--uavs); above 1 uavjax.multi flies them together
 multi:                    # several UAVs per world (uavjax.multi, uavjax.fleet)
   task: random            # random (the single-UAV draws) | swap (a circle to antipodes)
@@ -66,13 +67,20 @@ rewards:
   sec_mu2: 0.15           # μ₂
   progress_scale: 10.0    # Φ = −distance / scale (kind: progress)
   progress_gamma: 1.0     # γ_s of the shaping term: 1 = distance gained (see uavjax.rewards)
+  sec_kind: paper         # r_sec: paper (μ₂ / μ₁ a step) | progress (distance gained, issue 24)
+  sec_progress_scale: 30.0  # sec_kind progress: metres gained per unit reward (m)
+  sec_yaw_factor: 0.0     # share of the yaw penalty kept in the avoidance state (0: paper)
 avoidance:
   source: none            # none | expert | classifier (set by --avoidance)
   beta_sec: 25.0          # free-sensor threshold β (urban 25 m, rural/forest 10 m)
   sec_distance: 30.0      # secondary target this far along the chosen sensor (m)
   sec_reached_radius: 5.0 # a new secondary target once within this (m)
   leave_range: 30.0       # f returns to 0 when no horizontal reading is below this
-  latch: true
+  latch: true             # false: f is each step's verdict, held by no leave rule
+  leave: latch            # latch (no obstacle within leave_range) | clear_path (issue 24)
+  clear_lookahead: 25.0   # clear_path: the way to the target clear this far (m; ≤ range)
+  clear_steps: 3          # ... on this many consecutive steps (hysteresis)
+  max_steps: 0            # the avoidance state lasts at most this many steps; 0 no limit
   history: 5              # feature vectors the classifier sees
   threshold: 0.5          # P(avoidance) threshold
   expert_lookahead: 25.0  # expert rule: blocked within this distance ahead (m; ≤ sensor range)
