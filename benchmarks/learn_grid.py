@@ -723,7 +723,12 @@ def markdown(data: Mapping[str, Any]) -> str:
     if lines:
         parts.append("\n".join(lines))
     if data.get("missing"):
-        parts.append(f"Not finished: {', '.join(data['missing'])}.")
+        todo: dict[str, list[str]] = {}
+        for item in data["missing"]:
+            row, seed = item.rsplit(" s", 1)
+            todo.setdefault(row, []).append(seed)
+        parts.append("Not finished (row: seeds): " + "; ".join(
+            f"{row} {', '.join(seeds)}" for row, seeds in todo.items()) + ".")
     return "\n\n".join(parts)
 
 

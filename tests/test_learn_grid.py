@@ -99,7 +99,7 @@ def test_summary_numbers_against_hand_computation(tmp_path):
     md = lg.markdown(data)
     assert "0.60 [0.35, 0.85], sd 0.10" in md
     assert "- b − a, SR: +0.20 [0.08, 0.32] (paired t, 3 seeds): better" in md
-    assert "Not finished: b/rand s1, b/rand s2." in md
+    assert "Not finished (row: seeds): b/rand 1, 2." in md
 
 
 def test_no_difference_and_unpaired_seeds(tmp_path):
