@@ -42,6 +42,7 @@ import math
 import multiprocessing
 import subprocess
 import sys
+import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -350,7 +351,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "are trained only if one of them needs one)")
     p.add_argument("--seeds", help="only these seeds (comma separated)")
     p.add_argument("--time-limit", type=float, metavar="S",
-                   help="stop the runs after S seconds in each stage; a rerun resumes")
+                   help="stop the runs after S seconds in all (the stages share them); "
+                   "a rerun resumes")
     p.add_argument("--groups", type=int, default=2000, help="groups per classifier")
     p.add_argument("--collect-envs", type=int, default=64, help="UAVs flown together "
                    "while collecting (64)")
@@ -398,10 +400,15 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2
     summary_path = args.summary or RESULTS_DIR / f"grid_{grid.name}_{device_slug()}.json"
+    start = time.monotonic()
     common = ["--runs", str(runs), "--jobs", str(args.jobs),
               "--summary", str(runs / "learn_grid_summary.json")]
-    if args.time_limit is not None:
-        common += ["--time-limit", str(args.time_limit)]
+
+    def limit() -> list[str]:  # the time left of --time-limit, for the next stage
+        if args.time_limit is None:
+            return []
+        return ["--time-limit", f"{max(1.0, args.time_limit - (time.monotonic() - start)):.0f}"]
+
     if args.seeds:
         common += ["--seeds", args.seeds]
     if args.extra_train:
@@ -415,17 +422,20 @@ def main(argv: list[str] | None = None) -> int:
         argv1 = [str(base_path), *common, "--arms", ",".join(base_arms)]
         if args.dry_run:
             return learn_grid.main([*argv1, "--dry-run"])
-        rc = learn_grid.main(argv1)
+        rc = learn_grid.main([*argv1, *limit()])
         hitl_arms = [a.name for a in grid.arms if a.name not in base_names
                      and (chosen is None or a.name in chosen)]
-        if hitl_arms:
+        if hitl_arms and learn_grid.train_done(runs / SOURCE_ARM / f"s{SOURCE_SEED}"):
             try:
                 train_classifiers(runs, args.groups, args.collect_envs)
             except ConfigError as e:
                 print(f"error: {e}", file=sys.stderr)
                 return 1
-            rc = max(rc, learn_grid.main([str(full_path), *common,
+            rc = max(rc, learn_grid.main([str(full_path), *common, *limit(),
                                           "--arms", ",".join(hitl_arms)]))
+        elif hitl_arms:
+            print(f"the -H arms wait for {runs / SOURCE_ARM / f's{SOURCE_SEED}'} (the "
+                  "classifiers' groups come from it): run again", flush=True)
     settings = {k: getattr(args, k) for k in ("scene", "algo", "config", "groups",
                                               "extra_train")}
     data = hitl_summary(grid, runs, levels, args.val_sr, settings)

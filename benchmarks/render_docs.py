@@ -858,6 +858,25 @@ GRIDS = {f"grid_{g}": (_grid_table, (f"{RESULTS}/grid_{g}_gpu.json",))
          for g in ("traffic_speed", "multi_uav", "quadrotor")}
 
 
+# Issue 24, "Does the avoidance state help?" (benchmarks/hitl_grid.py). Not registered
+# until a summary is committed (bash benchmarks/gpu_hitl_grid.sh SCENE ALGO writes
+# $OUT/grid_hitl_SCENE_ALGO_gpu.json; on the CPU python benchmarks/hitl_grid.py --scene
+# SCENE --algo ALGO writes benchmarks/results/grid_hitl_SCENE_ALGO_cpu.json). To turn
+# one on: ``block(name, *sources)(fn)`` for its row of ``HITL_GRIDS`` (or the _cpu
+# file) and replace its ``<!-- pending: render NAME ... -->`` line in docs/RESULTS.md
+# by the two markers.
+def _hitl_grid(data):
+    import hitl_grid
+
+    return "\n\n".join([*(hitl_grid.markdown(d) for d in data.values()),
+                         captions(data)])
+
+
+#: name -> (render function, sources) of issue 24's grids, registered once they exist.
+HITL_GRIDS = {f"hitl_{s}_{a}": (_hitl_grid, (f"{RESULTS}/grid_hitl_{s}_{a}_gpu.json",))
+              for s in ("urban", "rural", "forest") for a in ("td3", "ddpg")}
+
+
 # Several UAVs per world (benchmarks/bench_multi.py). To be registered once the lead's
 # run has written the JSON: @block("multi_cpu", f"{RESULTS}/multi_cpu.json") (and
 # multi_gpu), with the markers <!-- render:multi_cpu --> … in benchmarks/README.md.
