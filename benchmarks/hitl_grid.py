@@ -108,6 +108,17 @@ def write_grids(runs: Path, values: Mapping[str, str]) -> tuple[Path, Path]:
     return full_path, base_path
 
 
+def restrict(grid: learn_grid.Grid, names: Sequence[str] | None) -> learn_grid.Grid:
+    """The grid of the arms ``names`` (and the plain arm) only, with the comparisons
+    among them; the whole grid for None."""
+    if names is None:
+        return grid
+    keep = {*names, SOURCE_ARM}
+    return grid._replace(arms=tuple(a for a in grid.arms if a.name in keep),
+                         comparisons=tuple(p for p in grid.comparisons
+                                           if p[0] in keep and p[1] in keep))
+
+
 # --------------------------------------------------------------------------- classifiers
 
 
@@ -438,7 +449,7 @@ def main(argv: list[str] | None = None) -> int:
                   "classifiers' groups come from it): run again", flush=True)
     settings = {k: getattr(args, k) for k in ("scene", "algo", "config", "groups",
                                               "extra_train")}
-    data = hitl_summary(grid, runs, levels, args.val_sr, settings)
+    data = hitl_summary(restrict(grid, chosen), runs, levels, args.val_sr, settings)
     write_json(summary_path, data)
     print(markdown(data))
     print(f"wrote {summary_path}")

@@ -41,6 +41,10 @@ def test_template_fills_into_two_grids(tmp_path):
     pairs = g.pairs()
     assert all((h, "plain") in pairs for h in hitl)
     assert ("clf", "plain_bearing") in pairs and ("plain_bearing", "plain") in pairs
+    small = hg.restrict(g, ["clf", "plain_bearing"])
+    assert [a.name for a in small.arms] == ["plain", "plain_bearing", "clf"]
+    assert set(small.pairs()) == {("plain_bearing", "plain"), ("clf", "plain"),
+                                  ("clf", "plain_bearing")}
     with pytest.raises(ConfigError, match="classifier_nobearing"):
         hg.fill(hg.TEMPLATE.read_text(), {k: v for k, v in _values(tmp_path).items()
                                           if k != "classifier_nobearing"})
