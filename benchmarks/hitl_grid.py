@@ -162,7 +162,7 @@ def train_classifiers(runs: Path, groups: int, num_envs: int,
                               f"{child.exitcode})")
         with log.open("w") as fh:
             for cmd in ([python, "-m", "uavjax.label", str(ds), "--expert", "--rule",
-                         "any"],
+                         "any", "--overwrite"],
                         [python, "-m", "uavjax.classifier", "train", str(ds),
                          str(ds / "labels_expert.jsonl"), "--out", str(clf),
                          "--overwrite"]):
