@@ -687,8 +687,9 @@ def markdown(data: Mapping[str, Any]) -> str:
     if not rows:
         return f"**{data['title']}**: no run finished yet."
     multi = any("uav_collision_rate_across_seeds" in v for v in rows.values())
-    header = ["Arm", "seeds", "SR ↑: mean [95 % t], sample sd",
-              "SR per seed [95 % Wilson]", "Weighted-ASS ↓ [95 % t]",
+    sr = "per-UAV SR ↑" if multi else "SR ↑"
+    header = ["Arm", "seeds", f"{sr}: mean [95 % t], sample sd",
+              f"{sr.removesuffix(' ↑')} per seed [95 % Wilson]", "Weighted-ASS ↓ [95 % t]",
               "mean steps", "collision"]
     if multi:
         header += ["UAV–UAV collision [95 % t]", "all UAVs arrived"]

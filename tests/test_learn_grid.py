@@ -136,7 +136,8 @@ def test_several_uavs_per_slot_and_uav_collisions(tmp_path):
     u = row["uav_collision_rate_across_seeds"]
     assert u["mean"] == pytest.approx(0.25) and u["sample_sd"] == pytest.approx(0.25)
     assert row["sr_per_uav_mean"] == [0.75, 0.5]
-    assert "UAV–UAV collision" in lg.markdown(lg.summary(grid, runs))
+    md = lg.markdown(lg.summary(grid, runs))
+    assert "UAV–UAV collision" in md and "per-UAV SR ↑: mean" in md
 
 
 FAKE_TRAINER = """#!{python}
