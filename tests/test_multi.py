@@ -144,8 +144,9 @@ M, W = 3, 2
 
 @pytest.fixture(scope="module")
 def world():
-    """Two open worlds of three UAVs, compiled once: ``(batch env, reset, step)``."""
-    cfg = env_config("open", {**OPEN, "num_uavs": M})
+    """Two open worlds of three UAVs observing their 2 nearest neighbours, compiled
+    once: ``(batch env, reset, step)``."""
+    cfg = env_config("open", {**OPEN, "num_uavs": M, "multi": {"neighbours": 2}})
     b = batch_multi_env(build_multi_env(cfg), W)
     return b, jax.jit(b.reset), jax.jit(b.step)
 
@@ -218,6 +219,81 @@ def test_a_finished_uav_restarts_alone(world):
     gap = np.linalg.norm(np.asarray(x.info["position"])[[0, 2]]
                          - np.asarray(x.info["position"])[1], axis=1)
     assert gap.min() >= 5.0
+
+
+def _np_ray_spheres(origin, dirs, centers, radius, max_range):
+    """Distance along each unit ray to the nearest sphere (NumPy, float64)."""
+    out = np.full(len(dirs), max_range)
+    for c in centers:
+        rel = c - origin
+        along = dirs @ rel
+        disc = along**2 - (rel @ rel - radius**2)
+        t = along - np.sqrt(np.maximum(disc, 0.0))
+        hit = (disc >= 0) & (t >= 0)
+        out = np.where(hit, np.minimum(out, t), out)
+    return np.minimum(out, max_range)
+
+
+def _tree_rows(tree, rows):
+    """Every leaf of ``tree`` at ``rows``, PRNG keys as their data."""
+    def leaf(x):
+        if jnp.issubdtype(x.dtype, jax.dtypes.prng_key):
+            x = jax.random.key_data(x)
+        return np.asarray(x)[rows]
+    return jax.tree.leaves(jax.tree.map(leaf, tree))
+
+
+def test_uavs_finishing_together_observe_their_fresh_starts(world):
+    from uavjax import sensors
+    from uavjax.env_stages import DEFAULT_STAGES
+
+    b, reset, step = world
+    s = reset(jax.random.key(7))
+    # UAVs 1 and 2 of world 0 time out on the same step; UAV 0 hovers (action 0, at rest)
+    a = jnp.full((W * M, 3), 0.3, jnp.float32).at[0].set(0.0)
+    steps = s.sim.steps.at[jnp.array([1, 2])].set(OPEN["max_steps"] - 1)
+    ending = s.replace(sim=s.sim.replace(steps=steps))
+    first = step(ending, a)
+    start = np.asarray(first.info["position"])[[1, 2]]
+    # Hand-built: UAV 0 waits 6 m straight ahead (+x, the heading at a reset) of where
+    # UAV 1 restarts. The restarts are drawn from the same keys, 6 m > separation.
+    ahead = jnp.asarray(start[0] + [6.0, 0.0, 0.0], jnp.float32)[None]
+    ending = _pose(ending, jnp.array([0]), ahead, jnp.array([[1.0, 0, 0]]))
+    x = step(ending, a)
+    y = step(_pose(s, jnp.array([0]), ahead, jnp.array([[1.0, 0, 0]])), a)
+    np.testing.assert_array_equal(x.truncated, [0, 1, 1, 0, 0, 0])
+    np.testing.assert_allclose(np.asarray(x.info["position"])[[1, 2]], start)
+    flying = np.array([0, 3, 4, 5])  # untouched by the restarts: as if none had ended
+    for u, v in zip(_tree_rows(x.sim, flying), _tree_rows(y.sim, flying), strict=True):
+        np.testing.assert_array_equal(u, v)
+    np.testing.assert_array_equal(x.obs[flying], y.obs[flying])
+    np.testing.assert_array_equal(x.info["position"][flying], y.info["position"][flying])
+
+    cfg = b.env.config
+    pos = np.asarray(x.info["position"], float)[:3]
+    for j in (1, 2):
+        # The reference: a fresh single-UAV reset at that start, bound for that target,
+        # from the UAV's key after the step, with the other two UAVs as NumPy spheres.
+        tgt = x.info["target"][j]
+        single = build_env(
+            env_config("open", {**OPEN, "scene": {"start": [float(v) for v in pos[j]]}}),
+            stages=DEFAULT_STAGES._replace(target=lambda scene, key, grid, t=tgt: t))
+        ref = jax.jit(single.reset)(jax.random.split(ending.sim.key[j])[1])
+        np.testing.assert_allclose(ref.info["position"], pos[j], atol=1e-6)
+        others = pos[[k for k in range(3) if k != j]]
+        dirs = np.asarray(sensors.sensor_directions(ref.info["heading"]), float)
+        ranges = np.minimum(np.asarray(ref.info["ranges"], float),
+                            _np_ray_spheres(pos[j], dirs, others, cfg.uav_radius, 30.0))
+        near = others[np.argsort(np.linalg.norm(others - pos[j], axis=1))]
+        blocks = [[1.0, *((o - pos[j]) / 60.0), 0.0, 0.0, 0.0] for o in near
+                  if np.linalg.norm(o - pos[j]) <= 60.0]
+        blocks += [[0.0] * 7] * (2 - len(blocks))
+        want = np.concatenate([ranges / 30.0, np.asarray(ref.obs)[12:],
+                               np.ravel(blocks)])
+        np.testing.assert_allclose(x.obs[j], want, atol=2e-5)
+        np.testing.assert_allclose(x.info["ranges"][j], ranges, atol=5e-4)
+        assert np.all(np.asarray(x.info["velocity"])[j] == 0) and int(x.sim.steps[j]) == 0
+    np.testing.assert_allclose(x.info["ranges"][1, 8], 5.5, atol=1e-4)  # UAV 0 ahead
 
 
 def test_swap_task_starts_on_circle_bound_for_antipodes():

@@ -26,8 +26,11 @@ Starts and targets: :mod:`uavjax.fleet` (``multi.task``: random or swap, kept
 ``multi.separation`` apart). ``info["active"]`` says which UAVs fly: without auto-reset a
 UAV whose episode ended is frozen (its last state kept), no longer sensed and no longer
 collides. With auto-reset (:func:`batch_multi_env`) it restarts alone, placed against
-the others where they are; the others' observations of that step still show it where
-it ended (the next step shows it at its new start).
+the others where they are, and its observation is that of its fresh start, with every
+other UAV where it then is: the UAVs of its world that restart on the same step are
+all placed first, then all observe (``MultiEnv.place``, then ``MultiEnv.spawn``). The
+UAVs that fly on are untouched by the restart: their observation of that step shows
+the restarted UAV where its episode ended, the next one at its new start.
 
 With ``M = 1`` and ``multi.start_radius = 0`` the rows are those of ``batch_env`` over
 the single-UAV env (tests/test_multi.py). ``num_uavs: 1`` (the default) does not build
@@ -81,9 +84,12 @@ class MultiEnv(NamedTuple):
     """One world of ``num_uavs`` UAVs as pure functions.
 
     ``reset(keys [M]) -> State [M]``; ``step(State [M], actions [M, 3]) -> State [M]``;
-    ``respawn(State [M], i) -> State``: UAV i's fresh episode, placed against the others.
-    ``obs_size`` counts the neighbours' values; ``base`` is the single-UAV env whose
-    stages, scene and grid every UAV shares.
+    ``respawn(State [M], i) -> State``: UAV i's fresh episode, placed against the others,
+    which is ``spawn(world, i, *place(world, i))``: ``place`` draws UAV i's
+    (start [3], target [3]) apart from the other active UAVs of ``world``, ``spawn``
+    starts its episode there, observing the other active UAVs where ``world`` has
+    them. ``obs_size`` counts the neighbours' values; ``base`` is the single-UAV env
+    whose stages, scene and grid every UAV shares.
     """
 
     config: EnvConfig
@@ -96,6 +102,8 @@ class MultiEnv(NamedTuple):
     reset: Callable[[jax.Array], State]
     step: Callable[[State, jax.Array], State]
     respawn: Callable[[State, jax.Array], State]  # (world [M], i []) -> State of UAV i
+    place: Callable[[State, jax.Array], tuple[jax.Array, jax.Array]]
+    spawn: Callable[[State, jax.Array, jax.Array, jax.Array], State]
     scene: Scene
     grid: SpatialGrid | None
 
@@ -253,13 +261,23 @@ def build_multi_env(cfg: EnvConfig, *, classifier: Classifier | None = None,
         return jax.vmap(lambda k, s, t, i: spawn(k, s, t, pos, vel, uav_ids != i))(
             keys, pos, tgt, uav_ids)
 
+    def place(world: State, i: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """(start, target) of UAV ``i``'s next episode (from its key), apart from the
+        other active UAVs of ``world [M]`` where they are and where they go."""
+        others = world.info["active"] & (uav_ids != i)
+        return draw(world.sim.key[i], world.info["position"], world.sim.target, others)
+
+    def spawn_at(world: State, i: jax.Array, start: jax.Array, target: jax.Array
+                 ) -> State:
+        """UAV ``i``'s fresh episode from ``start`` to ``target``, the other active UAVs
+        of ``world [M]`` sensed where they are."""
+        others = world.info["active"] & (uav_ids != i)
+        return spawn(world.sim.key[i], start, target, world.info["position"],
+                     world.info["velocity"], others)
+
     def respawn(world: State, i: jax.Array) -> State:
         """UAV ``i`` of ``world [M]`` restarts alone, placed against the others."""
-        key = world.sim.key[i]
-        pos, vel = world.info["position"], world.info["velocity"]
-        others = world.info["active"] & (uav_ids != i)
-        s, t = draw(key, pos, world.sim.target, others)
-        return spawn(key, s, t, pos, vel, others)
+        return spawn_at(world, i, *place(world, i))
 
     def step(state: State, action: jax.Array) -> State:
         """One control step of every UAV: ``action [M, 3]``; inactive UAVs stay put."""
@@ -318,7 +336,8 @@ def build_multi_env(cfg: EnvConfig, *, classifier: Classifier | None = None,
     return MultiEnv(config=cfg, base=base, num_uavs=m, obs_size=obs_size,
                     feature_size=base.feature_size, history_size=base.history_size,
                     action_size=base.action_size, reset=reset, step=step,
-                    respawn=respawn, scene=scene, grid=grid)
+                    respawn=respawn, place=place, spawn=spawn_at, scene=scene,
+                    grid=grid)
 
 
 def _rows(mask: jax.Array, like: jax.Array) -> jax.Array:
@@ -345,11 +364,14 @@ def batch_multi_env(menv: MultiEnv, num_worlds: int, *, auto_reset: bool = True,
     ``reset(key) -> State [W·M]``, ``step(State [W·M], action [W·M, 3]) -> State [W·M]``,
     as :func:`uavjax.wrappers.batch_env`: the step's reward, done, metrics and the
     finished episode's ``episode_return``, ``steps`` and ``init_distance`` are those of
-    its last step, ``info["final_obs"]`` its last observation. The restarts run in
-    passes of a ``lax.while_loop``: each pass takes up to ``reset_slots`` worlds with a
-    finished UAV (default ``reset_slots_for(W)``) and restarts one finished UAV in each,
-    against the others' positions (so two UAVs of a world finishing together are placed
-    apart from each other too); none on steps where no UAV finished.
+    its last step, ``info["final_obs"]`` its last observation. The restarts run in two
+    ``lax.while_loop`` loops of passes; each pass takes up to ``reset_slots`` worlds with a
+    finished UAV still to do (default ``reset_slots_for(W)``) and one such UAV in each.
+    The first loop places them (``MultiEnv.place``), each against the others as they
+    then are (so two UAVs of a world finishing together are placed apart from each other
+    too); the second starts their episodes (``MultiEnv.spawn``), so that each restarted
+    UAV observes every other one at its final place, those restarting with it at their
+    new starts. No pass runs on steps where no UAV finished.
     """
     if num_worlds < 1:
         raise ValueError(f"num_worlds must be >= 1, got {num_worlds}")
@@ -358,7 +380,7 @@ def batch_multi_env(menv: MultiEnv, num_worlds: int, *, auto_reset: bool = True,
     if not 1 <= slots <= w:
         raise ValueError(f"reset_slots must be in [1, num_worlds={w}], got {slots}")
     v_reset, v_step = jax.vmap(menv.reset), jax.vmap(menv.step)
-    v_respawn = jax.vmap(menv.respawn)
+    v_place, v_spawn = jax.vmap(menv.place), jax.vmap(menv.spawn)
 
     def worlds(x):  # [W·M, ...] -> [W, M, ...]
         return x.reshape((w, m) + x.shape[1:])
@@ -372,17 +394,48 @@ def batch_multi_env(menv: MultiEnv, num_worlds: int, *, auto_reset: bool = True,
         state = jax.tree.map(rows, v_reset(keys.reshape(w, m)))
         return state.replace(info={**state.info, "final_obs": state.obs})
 
-    def reset_pass(carry):
-        s, pending = carry  # [W, M, ...], [W, M]
+    def pick(pending):
+        """Up to ``slots`` worlds with a pending UAV (``widx``, the fill index ``w``
+        for none), the same clipped to a world (``safe``), the first pending UAV of
+        each (``uidx``), and ``put(x, y)``: ``x[widx, uidx] <- y``, fills dropped."""
         (widx,) = jnp.nonzero(jnp.any(pending, 1), size=slots, fill_value=w)
         safe = jnp.minimum(widx, w - 1)
         uidx = jnp.argmax(pending[safe], axis=1)
-        fresh = v_respawn(jax.tree.map(lambda x: x[safe], s), uidx)
 
-        def put(x, y):  # x[widx, uidx] <- y; the fill index w is dropped
+        def put(x, y):
             return x.at[widx, uidx].set(y, mode="drop")
 
-        return write_fresh(s, fresh, put), pending.at[widx, uidx].set(False, mode="drop")
+        return safe, uidx, put, pending.at[widx, uidx].set(False, mode="drop")
+
+    def place_pass(carry):
+        s, pending = carry  # [W, M, ...], [W, M]
+        safe, uidx, put, rest = pick(pending)
+        start, target = v_place(jax.tree.map(lambda x: x[safe], s), uidx)
+        # The placed UAV stands at its start, at rest, bound for its target.
+        info = {**s.info, "position": put(s.info["position"], start),
+                "velocity": put(s.info["velocity"], jnp.zeros_like(start)),
+                "target": put(s.info["target"], target),
+                "active": put(s.info["active"], jnp.ones_like(uidx, bool))}
+        return s.replace(sim=s.sim.replace(target=put(s.sim.target, target)),
+                         info=info), rest
+
+    def spawn_pass(carry):
+        s, pending = carry
+        safe, uidx, put, rest = pick(pending)
+        ws = jax.tree.map(lambda x: x[safe], s)
+        slot = jnp.arange(slots)
+        fresh = v_spawn(ws, uidx, ws.info["position"][slot, uidx],
+                        ws.sim.target[slot, uidx])
+        return write_fresh(s, fresh, put), rest
+
+    def restart(s, finished):
+        """``s [W, M]`` with every ``finished [W, M]`` UAV placed, then started."""
+        def more(c):
+            return jnp.any(c[1])
+
+        s, _ = jax.lax.while_loop(more, place_pass, (s, finished))
+        s, _ = jax.lax.while_loop(more, spawn_pass, (s, finished))
+        return s
 
     def step(state: State, action: jax.Array) -> State:
         """Steps every UAV with ``action [W·M, 3]``; finished UAVs restart alone."""
@@ -391,9 +444,7 @@ def batch_multi_env(menv: MultiEnv, num_worlds: int, *, auto_reset: bool = True,
         stepped = v_step(s, worlds(action))
         final_obs = rows(stepped.obs)
         if auto_reset:
-            finished = stepped.done | stepped.truncated
-            stepped, _ = jax.lax.while_loop(lambda c: jnp.any(c[1]), reset_pass,
-                                            (stepped, finished))
+            stepped = restart(stepped, stepped.done | stepped.truncated)
         stepped = jax.tree.map(rows, stepped)
         return stepped.replace(info={**stepped.info, "final_obs": final_obs})
 

@@ -359,6 +359,8 @@ def make_trainer(cfg: RunConfig, *, env: Env | None = None,
             "collided": m["collided"] > 0,
             "out_of_range": m["out_of_range"] > 0,
             "timeout": nxt.truncated,
+            **({"uav_collided": m["uav_collided"] > 0}  # several UAVs: with another one
+               if "uav_collided" in m else {}),
             "learning": learn,
             "losses": losses,
             "reward_terms": {k: mean(jnp.mean(v)) for k, v in m.items()
@@ -384,6 +386,8 @@ def make_trainer(cfg: RunConfig, *, env: Env | None = None,
     per_env = sharding.P(None, sharding.AXIS)  # [chunk_iters, N]
     out_specs = {k: per_env for k in ("finished", "episode_return", "episode_steps",
                                       "arrived", "collided", "out_of_range", "timeout")}
+    if cfg.env.num_uavs > 1:
+        out_specs["uav_collided"] = per_env
     out_specs.update(dict.fromkeys(("learning", "losses", "reward_terms", "avoiding",
                                     "nonfinite_action", "broadphase_overflow"),
                                    sharding.P()))

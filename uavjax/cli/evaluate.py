@@ -27,7 +27,7 @@ from uavjax.cli.common import (
     start_compile_cache,
 )
 from uavjax.config import ConfigError
-from uavjax.pipeline.evaluate_run import evaluate_run
+from uavjax.pipeline.evaluate_run import evaluate_run, uav_part
 
 
 def _fmt(x: float | None, digits: int) -> str:
@@ -88,8 +88,8 @@ def main(argv: list[str] | None = None) -> int:
         f"checkpoint chunk {r['checkpoint_chunk']}, "
         f"{r['episodes']} episodes, {r['env_steps']} env steps): {r['trials']} trials, "
         f"SR {r['sr']:.2f}, weighted ASS {_fmt(ass, 1)}, mean steps "
-        f"{r['mean_steps']:.1f}, collision {r['collision_rate']:.2f}, out of range "
-        f"{r['out_of_range_rate']:.2f}, time-out {r['timeout_rate']:.2f}; wrote "
+        f"{r['mean_steps']:.1f}, collision {r['collision_rate']:.2f}{uav_part(r)}, out "
+        f"of range {r['out_of_range_rate']:.2f}, time-out {r['timeout_rate']:.2f}; wrote "
         f"{Path(r['files']['json']).parent}"
     )
     print(r["markdown_row"])

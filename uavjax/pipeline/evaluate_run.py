@@ -52,6 +52,13 @@ def _fmt(x: float | None, digits: int) -> str:
     return "–" if x is None else f"{x:.{digits}f}"
 
 
+def uav_part(metrics: dict[str, Any]) -> str:
+    """`` (UAV-UAV 0.04)`` after the collision rate of a run of several UAVs per world
+    (``uav_collision_rate``), else nothing."""
+    rate = metrics.get("uav_collision_rate")
+    return "" if rate is None else f" (UAV-UAV {rate:.2f})"
+
+
 def markdown_tables(results: Sequence[dict[str, Any]]) -> str:
     """The paper's results table and a table of failure modes, one row per result.
 
@@ -62,20 +69,25 @@ def markdown_tables(results: Sequence[dict[str, Any]]) -> str:
 
     Returns:
       Markdown text: ``| Model | SR ↑ | Weighted-ASS ↓ |`` then ``| Model | Mean steps |
-      Collision | Out of range | Time-out |``.
+      Collision | Out of range | Time-out |`` (with ``UAV-UAV collision`` after
+      ``Collision`` when a result has a ``uav_collision_rate``).
     """
     lines = ["| Model | SR ↑ | Weighted-ASS ↓ |", "|---|---|---|"]
     lines += [markdown_row(r) for r in results]
+    # Several UAVs per world: the collisions with another UAV, apart.
+    uav = any("uav_collision_rate" in r for r in results)
     lines += [
         "",
-        "| Model | Mean steps | Collision | Out of range | Time-out |",
-        "|---|---|---|---|---|",
+        "| Model | Mean steps | Collision |" + (" UAV-UAV collision |" if uav else "")
+        + " Out of range | Time-out |",
+        "|---|---|---|" + ("---|" if uav else "") + "---|---|",
     ]
     for r in results:
         lines.append(
             f"| {r['model']} | {_fmt(r['mean_steps'], 1)} | "
-            f"{_fmt(r['collision_rate'], 2)} | {_fmt(r['out_of_range_rate'], 2)} | "
-            f"{_fmt(r['timeout_rate'], 2)} |"
+            f"{_fmt(r['collision_rate'], 2)} | "
+            + (f"{_fmt(r.get('uav_collision_rate'), 2)} | " if uav else "")
+            + f"{_fmt(r['out_of_range_rate'], 2)} | {_fmt(r['timeout_rate'], 2)} |"
         )
     return "\n".join(lines) + "\n"
 

@@ -31,7 +31,7 @@ from uavjax import distributed
 from uavjax.checkpoint import BEST_POLICY, load_policy, save_policy
 from uavjax.evaluation import OUTCOMES, evaluate_policy, make_rollout
 from uavjax.files import write_atomic
-from uavjax.pipeline.evaluate_run import jsonl, trial_records
+from uavjax.pipeline.evaluate_run import jsonl, trial_records, uav_part
 from uavjax.pipeline.exits import EXIT_DIVERGED, EXIT_OK
 from uavjax.pipeline.runs import (
     CHECKPOINT_DIR,
@@ -49,9 +49,19 @@ from uavjax.training import RunConfig, Trainer, make_trainer
 
 EPISODE_FIELDS = ("episode", "chunk", "env_steps", "return", "ma_reward", "length",
                   "outcome")
+#: ``episodes.csv`` of a run of several UAVs per world (``env.num_uavs > 1``): one more
+#: column, 1 where the episode's collision was with another UAV (else 0).
+MULTI_EPISODE_FIELDS = (*EPISODE_FIELDS, "uav_collision")
 #: The numbers of the last policy kept beside the selected one's in ``eval.json``.
 LAST_POLICY_KEYS = ("sr", "weighted_ass", "mean_steps", "collision_rate",
                     "out_of_range_rate", "timeout_rate")
+#: ... and with several UAVs per world.
+MULTI_KEYS = ("uav_collision_rate",)
+
+
+def episode_fields(cfg: RunConfig) -> tuple[str, ...]:
+    """The columns of the run's ``episodes.csv``."""
+    return MULTI_EPISODE_FIELDS if cfg.env.num_uavs > 1 else EPISODE_FIELDS
 
 
 def truncate_logs(run_dir: Path, chunk: int) -> None:
@@ -70,9 +80,10 @@ def truncate_logs(run_dir: Path, chunk: int) -> None:
     if episodes.exists():
         rows = episodes.read_text().splitlines()
         keep = rows[:1]
+        width = len(rows[0].split(",")) if rows else len(EPISODE_FIELDS)
         for line in rows[1:]:
             parts = line.split(",")
-            if len(parts) != len(EPISODE_FIELDS):
+            if len(parts) != width:
                 break
             if int(parts[1]) <= chunk:
                 keep.append(line)
@@ -80,17 +91,18 @@ def truncate_logs(run_dir: Path, chunk: int) -> None:
 
 
 class RunLogs:
-    """``episodes.csv`` and ``metrics.jsonl``, appended to (process 0; the others write
-    nowhere)."""
+    """``episodes.csv`` (columns ``fields``) and ``metrics.jsonl``, appended to (process
+    0; the others write nowhere)."""
 
-    def __init__(self, run_dir: Path, primary: bool):
+    def __init__(self, run_dir: Path, primary: bool,
+                 fields: tuple[str, ...] = EPISODE_FIELDS):
         path = run_dir / EPISODES_FILE
         new_file = not path.exists() or path.stat().st_size == 0
         self.episodes = (path.open("a", newline="") if primary
                          else open(os.devnull, "w"))
         self.writer = csv.writer(self.episodes)
         if new_file and primary:
-            self.writer.writerow(EPISODE_FIELDS)
+            self.writer.writerow(fields)
         self.metrics = ((run_dir / METRICS_FILE).open("a") if primary
                         else open(os.devnull, "w"))
 
@@ -121,9 +133,17 @@ def chunk_stats(out: dict[str, Any], counters: dict[str, Any], cfg: RunConfig,
                 wall: float) -> tuple[dict[str, Any], dict[str, float | None]]:
     """Logs the episodes a chunk finished (``counters``: ``chunk``, ``episodes``,
     ``ma``, updated) and returns its ``metrics.jsonl`` line (less the losses,
-    :func:`loss_stats`) and outcome rates."""
+    :func:`loss_stats`) and outcome rates.
+
+    With several UAVs per world (``out["uav_collided"]``, ``[chunk_iters, N]``) every
+    episode is one UAV's; its ``episodes.csv`` row ends with ``uav_collision`` (0/1),
+    and the rates add ``uav_collision`` and ``scene_collision`` (the share of episodes
+    ended by hitting another UAV, by hitting the scene: together ``collision``).
+    """
     tc = cfg.train
+    multi = "uav_collided" in out
     counts = dict.fromkeys(OUTCOMES, 0)
+    uav_hits = 0
     chunk_eps = 0
     ma = counters["ma"]
     for it in range(tc.chunk_iters):
@@ -134,11 +154,19 @@ def chunk_stats(out: dict[str, Any], counters: dict[str, Any], cfg: RunConfig,
             counts[kind] += 1
             counters["episodes"] += 1
             chunk_eps += 1
-            logs.writer.writerow([counters["episodes"], counters["chunk"],
-                                  steps_before + (it + 1) * out["finished"].shape[1], f"{ret:.4f}",
-                                  f"{ma:.4f}", int(out["episode_steps"][it, i]), kind])
+            row = [counters["episodes"], counters["chunk"],
+                   steps_before + (it + 1) * out["finished"].shape[1], f"{ret:.4f}",
+                   f"{ma:.4f}", int(out["episode_steps"][it, i]), kind]
+            if multi:
+                uav = kind == "collision" and bool(out["uav_collided"][it, i])
+                uav_hits += uav
+                row.append(int(uav))
+            logs.writer.writerow(row)
     counters["ma"] = ma
     updates = int(np.sum(out["learning"])) * tc.updates_per_iter
+    if multi:
+        counts["uav_collision"] = uav_hits
+        counts["scene_collision"] = counts["collision"] - uav_hits
     rates = {k: (v / chunk_eps if chunk_eps else None) for k, v in counts.items()}
     stats = {
         "chunk": counters["chunk"], "episodes": counters["episodes"],
@@ -170,10 +198,11 @@ def summary_line(stats: dict[str, Any], rates: dict[str, Any]) -> str:
     def pct(x):
         return "  -  " if x is None else f"{x:5.2f}"
 
+    uav = f" (UAV {pct(rates['uav_collision'])})" if "uav_collision" in rates else ""
     return (f"ep {stats['episodes']:6d} | steps {stats['env_steps']:9d} | "
             f"{stats['env_steps_per_s']:8.0f} sps | {stats['updates_per_s']:6.0f} upd/s | "
             f"ma-reward {stats['ma_reward']:8.2f} | success {pct(rates['success'])} "
-            f"collision {pct(rates['collision'])} out {pct(rates['out_of_range'])}")
+            f"collision {pct(rates['collision'])}{uav} out {pct(rates['out_of_range'])}")
 
 
 class PolicySelection:
@@ -278,7 +307,8 @@ def final_evaluation(trainer: Trainer, run_dir: Path, run_eval: Any,
                           "env_steps": selected["env_steps"],
                           "validation_sr": selected["sr"],
                           "validation_weighted_ass": selected["weighted_ass"]})
-    metrics["last_policy"] = {k: last[k] for k in LAST_POLICY_KEYS}
+    metrics["last_policy"] = {k: last[k] for k in LAST_POLICY_KEYS + MULTI_KEYS
+                              if k in last}
     metrics.update({"episodes": episodes, "env_steps": env_steps, "train_wall_s": wall,
                     "algo": cfg.agent.algo, "scene": cfg.scene, "obs": cfg.env.obs,
                     "avoidance": cfg.avoidance})
@@ -299,10 +329,11 @@ def final_evaluation(trainer: Trainer, run_dir: Path, run_eval: Any,
     print(f"evaluation of {which}:")
     print(f"evaluation ({metrics['trials']} trials): SR {metrics['sr']:.2f}, "
           f"weighted ASS {'-' if ass is None else f'{ass:.1f}'}, mean steps "
-          f"{metrics['mean_steps']:.1f}, collision {metrics['collision_rate']:.2f}, "
-          f"out of range {metrics['out_of_range_rate']:.2f}, time-out "
-          f"{metrics['timeout_rate']:.2f}")
+          f"{metrics['mean_steps']:.1f}, collision {metrics['collision_rate']:.2f}"
+          f"{uav_part(metrics)}, out of range {metrics['out_of_range_rate']:.2f}, "
+          f"time-out {metrics['timeout_rate']:.2f}")
     return metrics
+
 
 
 def _write_digest(ts: Any, path: Path) -> None:
@@ -356,7 +387,7 @@ def train_run(trainer: Trainer, run_dir: Path, *, resume: bool = False,
             "chunk": chunk, "episodes": counters["episodes"], "ma_reward": counters["ma"],
             "wall_s": wall}, sharded)
 
-    logs = RunLogs(run_dir, primary)
+    logs = RunLogs(run_dir, primary, episode_fields(trainer.config))
     counters = {"chunk": meta["chunk"], "episodes": meta["episodes"],
                 "ma": meta["ma_reward"]}
     wall0 = time.perf_counter() - meta["wall_s"]
