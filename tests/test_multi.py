@@ -379,18 +379,109 @@ def test_train_flags_set_the_fleet():
         assert str(e.value).startswith(msg), str(e.value)
 
 
-def test_plot_world_draws_every_uav(tmp_path):
-    from uavjax.plots import plot_world
+def test_plot_worlds_draws_every_uav(tmp_path, monkeypatch):
+    from matplotlib.colors import to_hex
+
+    from uavjax import plots
     from uavjax.scenes import make_scene
 
-    urban_scene = make_scene("rural", jax.random.key(0))
-
+    figs = []
+    real_save = plots.save_figure
+    monkeypatch.setattr(plots, "save_figure",
+                        lambda fig, out, dpi: (figs.append(fig), real_save(fig, out, dpi))[1])
+    scene = make_scene("rural", jax.random.key(0))
+    # Two worlds of three UAVs flying straight lines, world major; UAV 1 of world 0
+    # stops after 6 of 10 steps (frozen), in a collision with another UAV.
     t = np.linspace(0, 1, 11)[:, None, None]
-    start = np.array([[0.0, 0, 10], [10, 0, 10], [0, 10, 10]])
-    end = np.array([[100.0, 0, 10], [10, 90, 10], [-50, 10, 10]])
+    start = np.array([[0.0, 0, 10], [10, 0, 10], [0, 10, 10]] * 2)
+    start[3:] += [40.0, 0, 0]
+    end = start + np.array([[100.0, 0, 0], [0, 90, 0], [-50, 0, 0]] * 2)
     pos = start + t * (end - start)
-    out = plot_world(urban_scene, pos, end, np.array([0, 1, 3]), tmp_path / "w.png",
-                     uav_collision=np.array([False, True, False]))
+    pos[7:, 1] = pos[6, 1]
+    outcome = np.array([0, 1, 3, 0, 0, 2])
+    uav = np.array([False, True, False, False, False, False])
+    out = plots.plot_worlds(scene, pos, end, outcome, 3, tmp_path / "w.png",
+                            uav_collision=uav)
     assert out.stat().st_size > 10_000
-    with pytest.raises(ValueError, match="do not match 3 UAVs"):
-        plot_world(urban_scene, pos, end[:2], np.array([0, 1]), tmp_path / "x.png")
+    panels = [ax for ax in figs[0].axes if ax.get_lines()]
+    assert len(panels) == 2  # one per world
+    for w, ax in enumerate(panels):
+        lines = [ln for ln in ax.get_lines() if ln.get_label().startswith("UAV")]
+        assert [ln.get_label() for ln in lines] == ["UAV 0", "UAV 1", "UAV 2"]
+        assert len({to_hex(ln.get_color()) for ln in lines}) == 3  # one colour each
+        for i, ln in enumerate(lines):
+            steps = 6 if (w, i) == (0, 1) else 10
+            np.testing.assert_allclose(ln.get_xydata(), pos[: steps + 1, 3 * w + i, :2])
+        marks = {g: [c for c in ax.collections if c.get_gid() == g]
+                 for g in ("start", "target", "end", "uav_collision")}
+        np.testing.assert_allclose(np.concatenate([c.get_offsets() for c in marks["start"]]),
+                                   pos[0, 3 * w: 3 * w + 3, :2])
+        np.testing.assert_allclose(np.concatenate([c.get_offsets() for c in marks["target"]]),
+                                   end[3 * w: 3 * w + 3, :2])
+        assert len(marks["uav_collision"]) == int(uav[3 * w: 3 * w + 3].sum())
+        assert len(marks["end"]) == 3
+    # the same UAV index has the same colour in every world
+    assert [to_hex(ln.get_color()) for ln in panels[0].get_lines()[:3]] == [
+        to_hex(ln.get_color()) for ln in panels[1].get_lines()[:3]]
+    with pytest.raises(ValueError, match="do not match 6 UAVs"):
+        plots.plot_worlds(scene, pos, end[:2], outcome[:2], 3, tmp_path / "x.png")
+    with pytest.raises(ValueError, match="not whole worlds of 4"):
+        plots.plot_worlds(scene, pos, end, outcome, 4, tmp_path / "x.png")
+
+
+# --------------------------------------------------------------------- training logs
+
+
+def _chunk_out(uav):
+    """A hand-made chunk of 2 iterations × 4 UAV rows: 5 episodes end — a success, two
+    collisions with another UAV, one with the scene, a time-out."""
+    f = np.zeros((2, 4), bool)
+    out = {k: f.copy() for k in ("finished", "arrived", "collided", "out_of_range",
+                                 "timeout", "uav_collided")}
+    out["finished"][0, [0, 1]] = out["finished"][1, [0, 2, 3]] = True
+    out["arrived"][0, 0] = True
+    out["collided"][0, 1] = out["collided"][1, 0] = out["collided"][1, 2] = True
+    out["uav_collided"][0, 1] = out["uav_collided"][1, 2] = True
+    out["uav_collided"][1, 1] = True  # not a finished row: not counted
+    out["timeout"][1, 3] = True
+    out.update(episode_return=np.arange(8.0).reshape(2, 4),
+               episode_steps=np.full((2, 4), 7), learning=np.zeros(2, bool), losses={}, reward_terms={},
+               avoiding=np.zeros(2), nonfinite_action=np.zeros(2),
+               broadphase_overflow=np.zeros(2))
+    if not uav:
+        del out["uav_collided"]
+    return out
+
+
+@pytest.mark.parametrize("uavs", [1, 4])
+def test_training_logs_report_uav_collisions_apart(uavs, tmp_path):
+    from uavjax.cli.train import build_parser, config_from_args
+    from uavjax.pipeline import train_run
+
+    cfg = config_from_args(build_parser().parse_intermixed_args(
+        ["--scene", "open", "--uavs", str(uavs), "train.chunk_iters=2"]))
+    logs = train_run.RunLogs(tmp_path, True, train_run.episode_fields(cfg))
+    counters = {"chunk": 1, "episodes": 0, "ma": None}
+    stats, rates = train_run.chunk_stats(_chunk_out(uavs > 1), counters, cfg, logs, 0,
+                                         8, 1.0, 1.0)
+    logs.close()
+    rows = [r.split(",") for r in (tmp_path / "episodes.csv").read_text().splitlines()]
+    assert stats["chunk_episodes"] == 5 and len(rows) == 6
+    assert [r[6] for r in rows[1:]] == ["success", "collision", "collision", "collision",
+                                        "timeout"]
+    assert stats["rate/collision"] == pytest.approx(0.6)
+    line = train_run.summary_line(stats, rates)
+    if uavs == 1:  # the single-UAV logs as they were
+        assert rows[0] == list(train_run.EPISODE_FIELDS)
+        assert not any("uav" in k for k in stats) and "UAV" not in line
+        return
+    assert rows[0] == [*train_run.EPISODE_FIELDS, "uav_collision"]
+    assert [r[7] for r in rows[1:]] == ["0", "1", "0", "1", "0"]
+    assert stats["rate/uav_collision"] == pytest.approx(0.4)
+    assert stats["rate/scene_collision"] == pytest.approx(0.2)
+    assert "collision  0.60 (UAV  0.40)" in line
+    csv_rows = (tmp_path / "episodes.csv").read_text().splitlines()
+    train_run.truncate_logs(tmp_path, 1)  # a resume at chunk 1 keeps the wider rows
+    assert (tmp_path / "episodes.csv").read_text().splitlines() == csv_rows
+    train_run.truncate_logs(tmp_path, 0)
+    assert (tmp_path / "episodes.csv").read_text().splitlines() == csv_rows[:1]

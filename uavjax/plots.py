@@ -11,6 +11,8 @@ reader never sees a half-written picture.
 * :func:`plot_reward_curves`: ma-reward against episodes, several models on one axis.
 * :func:`plot_trajectories`: a top-down and a 3-D panel of evaluation trajectories over
   the scene, each coloured by its outcome, with the start and the targets marked.
+* :func:`plot_worlds`: worlds of several UAVs (``env.num_uavs > 1``) top-down, one
+  panel a world, one colour per UAV, with starts, targets and collisions marked.
 """
 
 from __future__ import annotations
@@ -483,54 +485,111 @@ def plot_trajectories(
     return save_figure(fig, out_png, dpi)
 
 
-def plot_world(scene: Scene, positions: np.ndarray, targets: np.ndarray,
-               outcome: np.ndarray, out_png: str | Path, title: str = "one world",
-               *, uav_collision: np.ndarray | None = None, dpi: int = 120) -> Path:
-    """Top-down picture of one world's UAVs (``uavjax.multi``), every UAV drawn.
+#: Worlds :func:`plot_worlds` draws at most (a 2 × 2 grid).
+MAX_WORLDS = 4
 
-    Args:
-      scene: the world's scene.
-      positions: ``[T+1, M, 3]`` the M UAVs' positions (frozen once each ends), e.g.
-        one world's columns of a :func:`uavjax.multi.make_multi_rollout`.
-      targets: ``[M, 3]``; outcome: ``[M]`` indices into ``evaluation.OUTCOMES``.
-      uav_collision: ``[M]`` bool, the collision was with another UAV (a red ring).
 
-    Each UAV has its own colour: its start (circle), path, target (cross), and where it
-    ended (the outcome's marker: a square for a collision, a triangle otherwise).
-    """
-    positions = np.asarray(positions, float)
-    targets, outcome = np.asarray(targets, float), np.asarray(outcome, int)
-    if positions.ndim != 3 or positions.shape[-1] != 3:
-        raise ValueError(f"positions: expected [T+1, M, 3], got {positions.shape}")
+def _draw_world(ax, scene: Scene, positions: np.ndarray, targets: np.ndarray,
+                outcome: np.ndarray, uav: np.ndarray, lengths: np.ndarray) -> None:
+    """One world's M UAVs into ``ax`` (top-down), each in its own colour: its path
+    (a line labelled ``UAV i``), start (circle, its index beside it), target (cross)
+    and end (a square for a collision, a triangle otherwise; a red ring when the
+    collision was with another UAV). ``positions [T+1, M, 3]``, ``targets [M, 3]``, ``outcome``, ``uav``,
+    ``lengths``: ``[M]``."""
     m = positions.shape[1]
-    if targets.shape != (m, 3) or outcome.shape != (m,):
-        raise ValueError(f"targets {targets.shape} / outcome {outcome.shape} do not "
-                         f"match {m} UAVs")
-    uav = np.zeros(m, bool) if uav_collision is None else np.asarray(uav_collision, bool)
-    lengths = episode_lengths(positions)
     (x0, x1), (y0, y1) = _view_box(positions[0, 0], targets, positions, lengths,
                                    range(m), float(scene.arena_half))
-    fig, ax = plt.subplots(figsize=(8, 8))
     draw_top(ax, scene, cmap="Greys", vmax=1.6 * _max_height(scene))
     colours = plt.get_cmap("tab20" if m > 10 else "tab10")
     for i in range(m):
         c = colours(i % colours.N)
         path = positions[: lengths[i] + 1, i]
-        ax.plot(path[:, 0], path[:, 1], color=c, lw=1.3, zorder=3)
+        ax.plot(path[:, 0], path[:, 1], color=c, lw=1.3, zorder=3, label=f"UAV {i}")
         ax.scatter([path[0, 0]], [path[0, 1]], color=c, marker="o", s=30, zorder=4,
-                   edgecolors="k")
+                   edgecolors="k", gid="start")
+        ax.annotate(str(i), path[0, :2], xytext=(4, 4), textcoords="offset points",
+                    color=c, fontsize=8, zorder=6)
         ax.scatter([targets[i, 0]], [targets[i, 1]], color=c, marker="x", s=40,
-                   zorder=4)
+                   zorder=4, gid="target")
         name = OUTCOMES[outcome[i]] if 0 <= outcome[i] < len(OUTCOMES) else "timeout"
         ax.scatter([path[-1, 0]], [path[-1, 1]], color=c, zorder=5, s=36,
-                   marker="s" if name == "collision" else "^", edgecolors="k")
+                   marker="s" if name == "collision" else "^", edgecolors="k",
+                   gid="end")
         if uav[i]:
             ax.scatter([path[-1, 0]], [path[-1, 1]], s=160, facecolors="none",
-                       edgecolors="red", lw=1.5, zorder=6)
+                       edgecolors="red", lw=1.5, zorder=6, gid="uav_collision")
     ax.set_xlim(x0, x1)
     ax.set_ylim(y0, y1)
-    ok = int((outcome == 0).sum())
-    ax.set_title(f"{title}: {m} UAVs, {ok} arrived, {int(uav.sum())} in UAV-UAV "
-                 "collisions")
-    fig.tight_layout()
+    ax.set_aspect("equal")
+
+
+def plot_worlds(scene: Scene, positions: np.ndarray, targets: np.ndarray,
+                outcome: np.ndarray, num_uavs: int, out_png: str | Path,
+                title: str = "worlds", *, uav_collision: np.ndarray | None = None,
+                steps: np.ndarray | None = None, max_worlds: int = MAX_WORLDS,
+                dpi: int = 120) -> Path:
+    """Top-down pictures of worlds of several UAVs (``uavjax.multi``), every UAV drawn.
+
+    Args:
+      scene: the scene every world shares.
+      positions: ``[T+1, W·M, 3]`` the UAVs' positions, world major (frozen once each
+        ends), as :func:`uavjax.multi.make_multi_rollout` flies them.
+      targets: ``[W·M, 3]``; outcome: ``[W·M]`` indices into ``evaluation.OUTCOMES``.
+      num_uavs: M, UAVs per world.
+      out_png: the PNG path (its directory is created).
+      title: the figure title.
+      uav_collision: ``[W·M]`` bool, the collision was with another UAV (a red ring).
+      steps: ``[W·M]`` episode lengths; by default where each position stops changing.
+      max_worlds: draw the first this many worlds, one panel each.
+
+    Each UAV of a world has its own colour (the same index, the same colour in every
+    panel): its path, start (circle), target (cross), and where it ended (a square for
+    a collision, a triangle otherwise).
+
+    Raises:
+      ValueError: shapes that do not match, or rows that are not whole worlds.
+    """
+    positions = np.asarray(positions, float)
+    targets, outcome = np.asarray(targets, float), np.asarray(outcome, int)
+    if positions.ndim != 3 or positions.shape[-1] != 3:
+        raise ValueError(f"positions: expected [T+1, W*M, 3], got {positions.shape}")
+    n = positions.shape[1]
+    if targets.shape != (n, 3) or outcome.shape != (n,):
+        raise ValueError(f"targets {targets.shape} / outcome {outcome.shape} do not "
+                         f"match {n} UAVs")
+    if num_uavs < 1 or n % num_uavs:
+        raise ValueError(f"positions: {n} UAVs are not whole worlds of {num_uavs}")
+    uav = np.zeros(n, bool) if uav_collision is None else np.asarray(uav_collision, bool)
+    lengths = episode_lengths(positions) if steps is None else np.asarray(steps, int)
+    lengths = np.clip(lengths, 0, positions.shape[0] - 1)
+    count = max(1, min(n // num_uavs, int(max_worlds)))
+    cols = 1 if count == 1 else 2
+    rows = -(-count // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(7 * cols, 7 * rows + 0.6),
+                             squeeze=False)
+    for w, ax in enumerate(axes.flat):
+        if w >= count:
+            ax.set_axis_off()
+            continue
+        cut = slice(w * num_uavs, (w + 1) * num_uavs)
+        _draw_world(ax, scene, positions[:, cut], targets[cut], outcome[cut], uav[cut],
+                    lengths[cut])
+        ok = int((outcome[cut] == 0).sum())
+        ax.set_title(f"world {w}: {ok} of {num_uavs} arrived, {int(uav[cut].sum())} in "
+                     "UAV-UAV collisions", fontsize=10)
+    handles = [
+        Line2D([], [], color="grey", marker="o", ls="", ms=6, markeredgecolor="k",
+               label="start"),
+        Line2D([], [], color="grey", marker="x", ls="", ms=7, label="target"),
+        Line2D([], [], color="grey", marker="^", ls="", ms=7, markeredgecolor="k",
+               label="end (arrived, out, time-out)"),
+        Line2D([], [], color="grey", marker="s", ls="", ms=7, markeredgecolor="k",
+               label="collision"),
+        Line2D([], [], color="none", marker="o", ls="", ms=12, markeredgecolor="red",
+               label="with another UAV"),
+    ]
+    fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=9,
+               frameon=False)
+    fig.suptitle(f"{title} (one colour per UAV)")
+    fig.tight_layout(rect=(0, 0.06, 1, 0.97))
     return save_figure(fig, out_png, dpi)

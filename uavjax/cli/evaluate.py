@@ -5,7 +5,9 @@ validation trials (``best_policy.msgpack``, see ``train.select_every``; ``--last
 newest checkpoint's own), flies ``--trials`` evaluation episodes with the deterministic
 policy on fixed seeds and writes ``evaluation.json``, ``trials.jsonl`` (one line per
 trial), ``evaluation.md``, ``reward_curve.png`` and ``trajectories.png`` into RUN_DIR
-(or ``--out``): see :mod:`uavjax.pipeline.evaluate_run`.
+(or ``--out``): see :mod:`uavjax.pipeline.evaluate_run`. A run of several UAVs per world
+(``--uavs M`` on train) draws its first ``--plot-worlds`` worlds in ``trajectories.png``,
+one colour per UAV, and reports the UAV-UAV collision rate beside the collision rate.
 
 Bad input (no such directory, no or a corrupt ``config.yaml``, no checkpoint,
 ``--trials`` < 1) is a one-line ``error: …`` on stderr and exit code 2.
@@ -53,6 +55,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="on: draw each trial's physics, sensor noise and latency from "
                    "the run's env.randomize ranges; off: the nominal model (default "
                    "the run's own setting)")
+    p.add_argument("--plot-worlds", type=int, default=4, metavar="N",
+                   help="several UAVs per world: trajectories.png draws the first N "
+                   "worlds, every UAV in its own colour (4)")
     p.add_argument("--last", action="store_true",
                    help="fly the newest checkpoint's policy, not the one training "
                    "selected on validation trials (best_policy.msgpack)")
@@ -78,7 +83,8 @@ def main(argv: list[str] | None = None) -> int:
     start_compile_cache(args)
     try:
         r = evaluate_run(args.run_dir, args.trials, args.seed, args.out, last=args.last,
-                         changes=evaluation_changes(args))
+                         changes=evaluation_changes(args),
+                         max_plot_worlds=args.plot_worlds)
     except ConfigError as e:
         return fail(str(e), EXIT_BAD_INPUT)
     ass = r["weighted_ass"]

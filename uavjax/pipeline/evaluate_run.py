@@ -17,7 +17,9 @@ policy on fixed seeds and writes, into the run dir (or ``out``):
   table of mean steps and failure rates;
 * ``reward_curve.png``: ma-reward against episodes from ``episodes.csv`` (paper fig. 7);
 * ``trajectories.png``: the evaluation flights top-down and in 3-D, coloured by outcome
-  (paper fig. 8).
+  (paper fig. 8); with several UAVs per world (``env.num_uavs > 1``) the first few
+  worlds top-down instead, one panel each, every UAV in its own colour with its start,
+  target and end, collisions with another UAV ringed (:func:`uavjax.plots.plot_worlds`).
 
 Every file is rendered to a temporary name first and renamed at the end, so a failed
 evaluation leaves none behind.
@@ -36,6 +38,7 @@ import numpy as np
 
 from uavjax import evaluation, plots
 from uavjax.config import ConfigError
+from uavjax.multi import MultiEnv
 from uavjax.pipeline.runs import EPISODES_FILE, load_run, model_label, scene_name
 
 #: The files :func:`evaluate_run` writes, by role.
@@ -199,6 +202,7 @@ def evaluate_run(
     out: str | Path | None = None,
     *,
     max_plot_trials: int = 30,
+    max_plot_worlds: int = plots.MAX_WORLDS,
     last: bool = False,
     changes: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
@@ -210,6 +214,8 @@ def evaluate_run(
       seed: evaluation seed (default: the run's ``train.eval_seed``).
       out: where to write (default ``run_dir``; created if missing).
       max_plot_trials: at most this many trajectories are drawn.
+      max_plot_worlds: with several UAVs per world, ``trajectories.png`` draws the first
+        this many worlds instead, one panel each, every UAV in its own colour.
       last: fly the newest checkpoint's policy even where training selected another.
       changes: merged over the run's config before its env is built (e.g.
         ``{"env": {"dynamics": {"model": "quadrotor"}}}``: another vehicle).
@@ -228,6 +234,10 @@ def evaluate_run(
     trials = int(trials)
     if seed is not None and (not isinstance(seed, numbers.Integral) or seed < 0):
         raise ConfigError(f"--seed: must be an integer >= 0, got {seed!r}")
+    if (isinstance(max_plot_worlds, bool)
+            or not isinstance(max_plot_worlds, numbers.Integral) or max_plot_worlds < 1):
+        raise ConfigError(f"--plot-worlds: must be an integer >= 1, got "
+                          f"{max_plot_worlds!r}")
     if not run_dir.is_dir():
         raise ConfigError(f"{run_dir}: no such run directory")
     out_dir = run_dir if out is None else Path(out)
@@ -263,6 +273,22 @@ def evaluate_run(
            "avoidance": cfg.avoidance, "run_seed": cfg.train.seed, "eval_seed": seed,
            "policy": pol["policy"], "policy_chunk": pol["chunk"],
            "policy_actor": pol["actor"]}
+    title = f"{model}, {scene}: {trials} trials, SR {metrics['sr']:.2f}"
+
+    def plot(path):
+        if isinstance(run.env, MultiEnv):  # several UAVs per world: every UAV drawn
+            return plots.plot_worlds(
+                run.env.scene, roll["positions"], roll["outcome"], roll["target"],
+                run.env.num_uavs, path,
+                title=f"{title}, {run.env.num_uavs} UAVs a world",
+                uav_collision=roll["uav_collision"], steps=roll["steps"],
+                max_worlds=max_plot_worlds)
+        return plots.plot_trajectories(
+            run.env.scene, roll["positions"], roll["outcome"], roll["target"], path,
+            title=title + (" (random scenes: one draw shown)"
+                           if cfg.env.random_scene else ""),
+            steps=roll["steps"], max_trials=max_plot_trials)
+
     write_outputs(out_dir, {
         "json": json.dumps(result, indent=2) + "\n",
         "trials": jsonl(trial_records(roll, ids)),
@@ -270,11 +296,7 @@ def evaluate_run(
         "reward_curve": lambda path: plots.plot_reward_curves(
             {model: read_reward_curve(run_dir / EPISODES_FILE)}, path,
             title=f"{model}, {scene}: ma-reward"),
-        "trajectories": lambda path: plots.plot_trajectories(
-            run.env.scene, roll["positions"], roll["outcome"], roll["target"], path,
-            title=f"{model}, {scene}: {trials} trials, SR {metrics['sr']:.2f}"
-            + (" (random scenes: one draw shown)" if cfg.env.random_scene else ""),
-            steps=roll["steps"], max_trials=max_plot_trials),
+        "trajectories": lambda path: plot(path),
     })
     finals = {role: out_dir / name for role, name in OUTPUT_FILES.items()}
     return {
