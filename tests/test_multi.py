@@ -485,3 +485,62 @@ def test_training_logs_report_uav_collisions_apart(uavs, tmp_path):
     assert (tmp_path / "episodes.csv").read_text().splitlines() == csv_rows
     train_run.truncate_logs(tmp_path, 0)
     assert (tmp_path / "episodes.csv").read_text().splitlines() == csv_rows[:1]
+
+
+@pytest.mark.slow
+def test_train_then_evaluate_several_uavs(tmp_path, monkeypatch):
+    """``--uavs 3`` end to end: the logs report UAV-UAV collisions apart, the evaluation
+    too, and its trajectories.png draws every UAV of each world."""
+    import contextlib
+    import csv
+    import io
+    import json
+
+    from uavjax import plots
+    from uavjax.cli import evaluate, train
+
+    d = tmp_path / "run"
+    # Random actions (all warm-up) and 4 m UAVs 8.5 m apart: some meet within 10 steps
+    # (2 of the 12 episodes of this seed).
+    assert train.main([
+        "--scene", "open", "--uavs", "3", "--num-envs", "2", "--no-progress",
+        "train.chunk_iters=5", "train.warmup_steps=1000", "train.eval_trials=3",
+        "train.select_every=0", "train.checkpoint_every=100", "train.buffer_capacity=600",
+        "train.updates_per_iter=1", "agent.batch_size=16", "agent.actor_hidden=[8]",
+        "agent.critic_hidden=[8]", "env.max_steps=10", "--total-episodes", "12",
+        "env.uav_radius=4.0", "env.multi.separation=8.5", "env.multi.start_radius=11.0",
+        "--run-dir", str(d)]) == 0
+    with (d / "episodes.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    uav = np.array([int(r["uav_collision"]) for r in rows])
+    hit = np.array([r["outcome"] == "collision" for r in rows])
+    assert uav.sum() >= 1 and np.all(hit[uav == 1])
+    lines = [json.loads(x) for x in (d / "metrics.jsonl").read_text().splitlines()]
+    ends = [x for x in lines if x["chunk_episodes"]]
+    assert sum(round(x["rate/uav_collision"] * x["chunk_episodes"]) for x in ends) == (
+        uav.sum())
+    assert sum(round(x["rate/scene_collision"] * x["chunk_episodes"]) for x in ends) == (
+        (hit & (uav == 0)).sum())
+
+    figs = []
+    real_save = plots.save_figure
+    monkeypatch.setattr(plots, "save_figure",
+                        lambda fig, out, dpi: (figs.append(fig), real_save(fig, out, dpi))[1])
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        assert evaluate.main([str(d), "--trials", "6", "--plot-worlds", "2",
+                              "--out", str(tmp_path / "ev")]) == 0
+    assert "(UAV-UAV " in buf.getvalue()
+    ev = json.loads((tmp_path / "ev" / "evaluation.json").read_text())
+    trials = [json.loads(x) for x in
+              (tmp_path / "ev" / "trials.jsonl").read_text().splitlines()]
+    assert len(trials) == 6
+    assert ev["uav_collision_rate"] == pytest.approx(
+        np.mean([t["uav_collision"] for t in trials]))
+    assert "UAV-UAV collision" in (tmp_path / "ev" / "evaluation.md").read_text()
+    traj = [f for f in figs if any(ln.get_label() == "UAV 0" for ax in f.axes
+                                   for ln in ax.get_lines())]
+    (fig,) = traj
+    panels = [ax for ax in fig.axes if ax.get_lines()]
+    assert [[ln.get_label() for ln in ax.get_lines()] for ax in panels] == [
+        ["UAV 0", "UAV 1", "UAV 2"]] * 2

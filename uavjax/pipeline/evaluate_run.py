@@ -278,7 +278,7 @@ def evaluate_run(
     def plot(path):
         if isinstance(run.env, MultiEnv):  # several UAVs per world: every UAV drawn
             return plots.plot_worlds(
-                run.env.scene, roll["positions"], roll["outcome"], roll["target"],
+                run.env.scene, roll["positions"], roll["target"], roll["outcome"],
                 run.env.num_uavs, path,
                 title=f"{title}, {run.env.num_uavs} UAVs a world",
                 uav_collision=roll["uav_collision"], steps=roll["steps"],
