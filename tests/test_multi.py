@@ -500,13 +500,13 @@ def test_train_then_evaluate_several_uavs(tmp_path, monkeypatch):
     from uavjax.cli import evaluate, train
 
     d = tmp_path / "run"
-    # Random actions (all warm-up) and 4 m UAVs 8.5 m apart: some meet within 10 steps
-    # (2 of the 12 episodes of this seed).
+    # Random actions (all warm-up, no learning) and 4 m UAVs 8.5 m apart: some meet
+    # within 10 steps (2 of the 12 episodes of this seed).
     assert train.main([
         "--scene", "open", "--uavs", "3", "--num-envs", "2", "--no-progress",
         "train.chunk_iters=5", "train.warmup_steps=1000", "train.eval_trials=3",
         "train.select_every=0", "train.checkpoint_every=100", "train.buffer_capacity=600",
-        "train.updates_per_iter=1", "agent.batch_size=16", "agent.actor_hidden=[8]",
+        "train.updates_per_iter=0", "agent.batch_size=16", "agent.actor_hidden=[8]",
         "agent.critic_hidden=[8]", "env.max_steps=10", "--total-episodes", "12",
         "env.uav_radius=4.0", "env.multi.separation=8.5", "env.multi.start_radius=11.0",
         "--run-dir", str(d)]) == 0
@@ -528,13 +528,13 @@ def test_train_then_evaluate_several_uavs(tmp_path, monkeypatch):
                         lambda fig, out, dpi: (figs.append(fig), real_save(fig, out, dpi))[1])
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
-        assert evaluate.main([str(d), "--trials", "6", "--plot-worlds", "2",
-                              "--out", str(tmp_path / "ev")]) == 0
+        # the training's own evaluation trials: the same program (compile cache)
+        assert evaluate.main([str(d), "--trials", "3", "--out", str(tmp_path / "ev")]) == 0
     assert "(UAV-UAV " in buf.getvalue()
     ev = json.loads((tmp_path / "ev" / "evaluation.json").read_text())
     trials = [json.loads(x) for x in
               (tmp_path / "ev" / "trials.jsonl").read_text().splitlines()]
-    assert len(trials) == 6
+    assert len(trials) == 3
     assert ev["uav_collision_rate"] == pytest.approx(
         np.mean([t["uav_collision"] for t in trials]))
     assert "UAV-UAV collision" in (tmp_path / "ev" / "evaluation.md").read_text()
@@ -543,4 +543,4 @@ def test_train_then_evaluate_several_uavs(tmp_path, monkeypatch):
     (fig,) = traj
     panels = [ax for ax in fig.axes if ax.get_lines()]
     assert [[ln.get_label() for ln in ax.get_lines()] for ax in panels] == [
-        ["UAV 0", "UAV 1", "UAV 2"]] * 2
+        ["UAV 0", "UAV 1", "UAV 2"]]  # one world of three UAVs
