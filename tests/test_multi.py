@@ -198,6 +198,77 @@ def test_uavs_see_each_other_and_collide_head_on(world):
     assert np.all(np.asarray(out.sim.steps[:2]) == 0)
 
 
+# Two UAVs of world 0 flying straight at constant velocity (v_cmd = v, action 0) for one
+# 0.5 s step: (p0 [2, 3], v [2, 3], collide?). The gap reference is NumPy dense sampling.
+ENV_ENCOUNTERS = {
+    # at right angles, both at the crossing after 0.3 s
+    "crossing": ([[-3.0, 0, 10], [0, -3, 10]], [[10.0, 0, 0], [0, 10, 0]], True),
+    # the same, the second UAV 3 m further back: 2.1 m apart at the closest
+    "crossing_late": ([[-3.0, 0, 10], [0, -6, 10]], [[10.0, 0, 0], [0, 10, 0]], False),
+    # 10 against 2 m/s, 3 m behind: the gap closes by 4 m within the step
+    "overtaking": ([[0.0, 0, 10], [3, 0, 10]], [[10.0, 0, 0], [2, 0, 0]], True),
+    # 4 against 2 m/s, 4 m behind: the gap closes by 1 m only
+    "overtaking_slow": ([[0.0, 0, 10], [4, 0, 10]], [[4.0, 0, 0], [2, 0, 0]], False),
+    # head-on 1.2 m apart sideways: they pass each other
+    "head_on_offset": ([[0.0, 0, 10], [8, 1.2, 10]], [[8.0, 0, 0], [-8, 0, 0]], False),
+}
+
+
+@pytest.mark.parametrize("name", sorted(ENV_ENCOUNTERS))
+def test_env_uav_encounters(world, name):
+    _, reset, step = world
+    p0, v, expect = (np.array(x, float) if i < 2 else x
+                     for i, x in enumerate(ENV_ENCOUNTERS[name]))
+    gap, _ = _dense_min_distance(p0, p0 + 0.5 * v)
+    assert (gap < 1.0) == expect  # two 0.5 m spheres
+    s = reset(jax.random.key(2))
+    far = jnp.array([[0.0, 200.0, 10.0]])  # the third UAV out of the way
+    s = _pose(s, jnp.arange(3), jnp.concatenate([jnp.asarray(p0, jnp.float32), far]),
+              jnp.array([[1.0, 0, 0]] * 3),
+              jnp.concatenate([jnp.asarray(v, jnp.float32), jnp.zeros((1, 3))]))
+    out = step(s, jnp.zeros((W * M, 3)))
+    hit = [int(expect)] * 2 + [0] * 4
+    np.testing.assert_array_equal(out.metrics["uav_collided"], hit)
+    np.testing.assert_array_equal(out.metrics["scene_collided"], 0)
+    np.testing.assert_array_equal(out.done, hit)
+    if not expect:  # flown as commanded: straight, at constant velocity
+        np.testing.assert_allclose(out.info["position"][:2], p0 + 0.5 * v, atol=1e-3)
+
+
+def test_other_uavs_are_spheres_to_the_depth_camera():
+    from uavjax.env_stages import DEFAULT_STAGES
+    from uavjax.multi import _with_spheres
+    from uavjax.scenes import make_scene_fn
+    from uavjax.sensors import camera_directions, sensor_directions
+
+    cfg = env_config("open", {"obs": "depth", "sensors": {"depth_width": 12,
+                                                           "depth_height": 8}})
+    sc = cfg.sensors
+    scene = jax.jit(make_scene_fn(cfg.scene))(jax.random.key(0))
+    centers = jnp.array([[6.0, 0.4, 10.3], [3.0, -1.5, 9.5], [2.0, 0.0, 10.0]])
+    valid = jnp.array([True, True, False])  # the last is ignored (the UAV itself, say)
+    ranges, camera = _with_spheres(DEFAULT_STAGES.ranges, DEFAULT_STAGES.camera,
+                                   centers, valid, 0.5)
+    pos = jnp.array([0.0, 0.0, 10.0])
+    for heading in (jnp.array([1.0, 0, 0]), jnp.array([0.8, -0.6, 0])):
+        raster, _ = jax.jit(lambda p, h: camera(scene, p, h, sc, None))(pos, heading)
+        bare, _ = jax.jit(lambda p, h: DEFAULT_STAGES.camera(scene, p, h, sc, None))(
+            pos, heading)
+        dirs = np.asarray(camera_directions(heading, sc), float).reshape(-1, 3)
+        dist = _np_ray_spheres(np.asarray(pos, float), dirs, np.asarray(centers)[:2],
+                               0.5, sc.depth_ray_range)
+        planar = np.minimum(dist * (dirs @ np.asarray(heading, float)), sc.depth_max)
+        want = np.minimum(np.asarray(bare), (planar / sc.depth_max).reshape(8, 12))
+        assert (want < np.asarray(bare) - 1e-3).sum() >= 3  # the spheres are in view
+        np.testing.assert_allclose(raster, want, atol=1e-5)
+        read = jax.jit(lambda p, h: ranges(scene, p, h, sc, None))(pos, heading)
+        near = _np_ray_spheres(np.asarray(pos, float),
+                               np.asarray(sensor_directions(heading), float),
+                               np.asarray(centers)[:2], 0.5, sc.range)
+        bare_ranges = DEFAULT_STAGES.ranges(scene, pos, heading, sc, None)
+        np.testing.assert_allclose(read, np.minimum(bare_ranges, near), atol=1e-4)
+
+
 def test_a_finished_uav_restarts_alone(world):
     _, reset, step = world
     s = reset(jax.random.key(5))
