@@ -253,6 +253,7 @@ def test_empty_checkpoint_dir(config_only, capsys):
         (["--trials", "0"], "--trials: must be an integer >= 1"),
         (["--trials", "-5"], "--trials"),
         (["--seed", "-1"], "--seed: must be an integer >= 0"),
+        (["--plot-worlds", "0"], "--plot-worlds: must be an integer >= 1"),
     ],
 )
 def test_bad_arguments(config_only, capsys, argv, words):
