@@ -108,9 +108,12 @@ def write_grids(runs: Path, values: Mapping[str, str]) -> tuple[Path, Path]:
     return full_path, base_path
 
 
-def restrict(grid: learn_grid.Grid, names: Sequence[str] | None) -> learn_grid.Grid:
-    """The grid of the arms ``names`` (and the plain arm) only, with the comparisons
-    among them; the whole grid for None."""
+def restrict(grid: learn_grid.Grid, names: Sequence[str] | None,
+             seeds: Sequence[int] | None = None) -> learn_grid.Grid:
+    """The grid of the arms ``names`` (and the plain arm) and the ``seeds`` only, with
+    the comparisons among those arms; None keeps all."""
+    if seeds is not None:
+        grid = grid._replace(seeds=tuple(s for s in grid.seeds if s in seeds))
     if names is None:
         return grid
     keep = {*names, SOURCE_ARM}
@@ -406,7 +409,7 @@ def main(argv: list[str] | None = None) -> int:
         grid = learn_grid.load_grid(full_path)
         chosen = (None if args.arms is None
                   else [a.strip() for a in args.arms.split(",") if a.strip()])
-        learn_grid._select(grid, args.arms, args.seeds)  # names and seeds checked
+        _, seeds = learn_grid._select(grid, args.arms, args.seeds)  # checked
     except ConfigError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -449,7 +452,8 @@ def main(argv: list[str] | None = None) -> int:
                   "classifiers' groups come from it): run again", flush=True)
     settings = {k: getattr(args, k) for k in ("scene", "algo", "config", "groups",
                                               "extra_train")}
-    data = hitl_summary(restrict(grid, chosen), runs, levels, args.val_sr, settings)
+    data = hitl_summary(restrict(grid, chosen, seeds), runs, levels, args.val_sr,
+                        settings)
     write_json(summary_path, data)
     print(markdown(data))
     print(f"wrote {summary_path}")

@@ -45,6 +45,7 @@ def test_template_fills_into_two_grids(tmp_path):
     assert [a.name for a in small.arms] == ["plain", "plain_bearing", "clf"]
     assert set(small.pairs()) == {("plain_bearing", "plain"), ("clf", "plain"),
                                   ("clf", "plain_bearing")}
+    assert hg.restrict(g, None, [0, 2]).seeds == (0, 2)
     with pytest.raises(ConfigError, match="classifier_nobearing"):
         hg.fill(hg.TEMPLATE.read_text(), {k: v for k, v in _values(tmp_path).items()
                                           if k != "classifier_nobearing"})
