@@ -73,6 +73,41 @@ def test_unrolled_fold_equals_scan_caster():
                                atol=1e-6)
 
 
+def single_cast_raster(scene, origins, headings, cfg):
+    """The reference: the camera as cast before issue 26's chunks, one
+    ``cast_rays_with_overflow`` call over all its rays (broad phase inside)."""
+    local, cos = sensors._camera_local(cfg)
+
+    def one(p, h):
+        frame = sensors.heading_frame(h)
+        loc = jnp.asarray(local, jnp.float32)
+        dirs = loc[:, 0:1] * frame[0] + loc[:, 1:2] * frame[1] + loc[:, 2:3] * frame[2]
+        dist, over = raycast.cast_rays_with_overflow(
+            scene, p, dirs, cfg.depth_ray_range, broad_phase=cfg.broad_phase,
+            max_boxes=cfg.max_boxes, max_cylinders=cfg.max_cylinders,
+            unroll_all=raycast.FULL_UNROLL_MAX)
+        planar = jnp.minimum(dist * jnp.asarray(cos, jnp.float32), cfg.depth_max)
+        return (planar / cfg.depth_max).reshape(cfg.depth_height, cfg.depth_width), over
+
+    depth, overflow = jax.jit(jax.vmap(one))(jnp.asarray(origins), jnp.asarray(headings))
+    return np.asarray(depth), np.asarray(overflow)
+
+
+@pytest.mark.parametrize("size", [(12, 10), (7, 5)])
+def test_chunked_camera_equals_single_cast(size):
+    """The camera's rays cast in CAMERA_CHUNKS loop steps (an odd count padded): the
+    single cast's raster and overflow flag to the bit, broad phase cutting or not."""
+    scene, origins, headings = camera_case(7)
+    for capacity in (6, 64):  # 20 + 20 obstacles: cut down, or used whole
+        cfg = dataclasses.replace(CFG, depth_width=size[0], depth_height=size[1],
+                                  max_boxes=capacity, max_cylinders=capacity)
+        ours, over = raster(scene, origins, headings, cfg)
+        ref, ref_over = single_cast_raster(scene, origins, headings, cfg)
+        assert (ref < 1.0).mean() > 0.15
+        np.testing.assert_array_equal(over, ref_over)
+        np.testing.assert_array_equal(ours, ref)
+
+
 @pytest.mark.parametrize("side", [3])
 def test_tiles_equal_untiled_where_no_overflow(side):
     scene, origins, headings = camera_case(5)

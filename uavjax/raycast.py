@@ -269,6 +269,16 @@ def _fold(
     return best
 
 
+def broad_phase_applies(scene: Scene, rays: int, broad_phase: bool, max_boxes: int,
+                        max_cylinders: int,
+                        min_rays: int = BROAD_PHASE_MIN_RAYS) -> bool:
+    """Whether the caster cuts ``scene`` to its nearest obstacles for ``rays`` rays
+    per origin (static): only where it can pay: a scene within capacity is exact as it
+    is, and for few rays brute force is cheaper (``BROAD_PHASE_MIN_RAYS``)."""
+    return (broad_phase and rays >= min_rays
+            and (scene.num_boxes > max_boxes or scene.num_cylinders > max_cylinders))
+
+
 def _cast_single(
     scene: Scene,
     origin: jax.Array,
@@ -286,14 +296,8 @@ def _cast_single(
     origin = jnp.asarray(origin, jnp.float32)
     dirs = jnp.asarray(dirs, jnp.float32)
     max_range = jnp.asarray(max_range, jnp.float32)
-    # The broad phase only where it can pay (static shapes decide): a scene within
-    # capacity is exact as it is, and for few rays brute force is cheaper (see
-    # BROAD_PHASE_MIN_RAYS).
-    if (
-        broad_phase
-        and dirs.shape[0] >= min_rays
-        and (scene.num_boxes > max_boxes or scene.num_cylinders > max_cylinders)
-    ):
+    if broad_phase_applies(scene, dirs.shape[0], broad_phase, max_boxes,
+                           max_cylinders, min_rays):
         scene, overflow = scenes_lib.nearby(
             scene, origin, max_range, max_boxes, max_cylinders
         )

@@ -15,8 +15,9 @@ Range sensors, in this fixed order (``SENSOR_YAW_DEG``, ``SENSOR_PITCH_DEG``):
 Depth camera: pinhole looking along the heading, ``depth_fov_deg`` horizontal field of
 view, square pixels; row 0 is the top of the image and column 0 the left. A pixel holds
 the planar depth (distance along the optical axis), clipped at ``depth_max`` and divided
-by it, so it lies in [0, 1]. Its rays are cast against the broad phase's obstacles in one
-fused loop (``raycast.FULL_UNROLL_MAX``); with ``depth_tile`` > 0, tile by tile against
+by it, so it lies in [0, 1]. Its rays are cast against the broad phase's obstacles in
+``CAMERA_CHUNKS`` steps of a loop, each one fused pass over its rays
+(``raycast.FULL_UNROLL_MAX``); with ``depth_tile`` > 0, tile by tile against
 per-tile lists (:func:`uavjax.raycast.cast_tiles_with_overflow`), exact unless the
 overflow flag says otherwise.
 
@@ -36,6 +37,7 @@ import numpy as np
 from flax import struct
 
 from uavjax import raycast
+from uavjax import scenes as scenes_lib
 from uavjax.config import bounded
 from uavjax.scenes import Scene
 
@@ -352,27 +354,57 @@ def _camera_tiles(cfg: SensorConfig):
     return pixels, slot, axis, np.arccos(cos).max(1)
 
 
+#: The depth camera's rays are cast in this many chunks, one ``lax.map`` step each.
+#: A loop of several steps is what keeps XLA from splitting the cast: inside one large
+#: env step it would otherwise materialise the per-ray reciprocals and every cylinder's
+#: square root as ``[N, H·W]`` arrays and recompute the obstacle fold once per reader
+#: of the raster (observation, ``info["depth"]``, history): 2.5× the flops of the cast
+#: (``cost_analysis``) and 3× its CPU time in the env step (benchmarks/README.md). In
+#: the loop's body the cast is one fused pass over the chunk's rays whose result is
+#: written once. The distances are the same to the bit.
+CAMERA_CHUNKS = 2
+
+
+def _cast_chunks(scene: Scene, position: jax.Array, heading: jax.Array,
+                 local: np.ndarray, cfg: SensorConfig) -> tuple[jax.Array, jax.Array]:
+    """The camera's rays ``local [R, 3]`` (heading frame) cast against the broad
+    phase's obstacles in ``CAMERA_CHUNKS`` steps: ``(dist [R], overflow [])``."""
+    r = local.shape[0]
+    chunks = CAMERA_CHUNKS if r >= CAMERA_CHUNKS else 1
+    per = -(-r // chunks)
+    # A short last chunk is padded with copies of ray 0 (cast, then dropped).
+    loc = np.concatenate([local, np.repeat(local[:1], per * chunks - r, 0)])
+    loc = jnp.asarray(loc.reshape(chunks, per, 3), jnp.float32)
+    max_range = jnp.asarray(cfg.depth_ray_range, jnp.float32)
+    # The broad phase once, outside the loop (the caster's own static decision).
+    if raycast.broad_phase_applies(scene, r, cfg.broad_phase, cfg.max_boxes,
+                                   cfg.max_cylinders):
+        scene, overflow = scenes_lib.nearby(scene, jnp.asarray(position, jnp.float32),
+                                            max_range, cfg.max_boxes, cfg.max_cylinders)
+    else:
+        overflow = jnp.zeros((), bool)
+    frame = heading_frame(heading)
+
+    def chunk(lc):
+        # Element-wise rather than a dot, so that XLA fuses the directions into the
+        # caster's loop over the rays instead of writing [R, 3] per camera.
+        dirs = lc[:, 0:1] * frame[0] + lc[:, 1:2] * frame[1] + lc[:, 2:3] * frame[2]
+        dist, _ = raycast.cast_rays_with_overflow(
+            scene, position, dirs, max_range, broad_phase=False,
+            unroll_all=raycast.FULL_UNROLL_MAX)
+        return dist
+
+    if chunks == 1:
+        return chunk(loc[0])[:r], overflow
+    return jax.lax.map(chunk, loc).reshape(-1)[:r], overflow
+
+
 def _cast_camera(scene: Scene, position: jax.Array, heading: jax.Array,
                  cfg: SensorConfig) -> tuple[jax.Array, jax.Array]:
     """Camera ray distances ``[H·W]`` (row-major) and the overflow flag ``[]``."""
     local, _ = _camera_local(cfg)
     if cfg.depth_tile == 0:
-        # Element-wise rather than a dot, so that XLA fuses the directions into the
-        # caster's loop over the rays instead of writing [H·W, 3] per camera.
-        frame = heading_frame(heading)
-        loc = jnp.asarray(local, jnp.float32)
-        dirs = (loc[:, 0:1] * frame[0] + loc[:, 1:2] * frame[1]
-                + loc[:, 2:3] * frame[2])
-        return raycast.cast_rays_with_overflow(
-            scene,
-            position,
-            dirs,
-            cfg.depth_ray_range,
-            broad_phase=cfg.broad_phase,
-            max_boxes=cfg.max_boxes,
-            max_cylinders=cfg.max_cylinders,
-            unroll_all=raycast.FULL_UNROLL_MAX,
-        )
+        return _cast_chunks(scene, position, heading, local, cfg)
     pixels, slot, axis, half_angle = _camera_tiles(cfg)
     cap_b = cfg.max_boxes if cfg.broad_phase else scene.num_boxes
     cap_c = cfg.max_cylinders if cfg.broad_phase else scene.num_cylinders
