@@ -258,3 +258,45 @@ def test_rollout_summary(scripted):
     assert m["out_of_range_rate"] == 0.0
     # All successes fly the same distance: weighted ASS is their mean step count.
     assert m["weighted_ass"] == pytest.approx(np.mean(roll["steps"][kind == AHEAD]))
+
+
+def test_rollout_that_ends_early_matches_stepping_every_step(scripted):
+    """All trials end long before the time-out (fly ahead, else dive), so the rollout
+    stops early; a plain loop over the batch env's steps for the full ``max_steps``,
+    with the outcome codes and the frozen positions kept in NumPy, gives the same."""
+    from uavjax.wrappers import batch_env
+
+    env = scripted[0]
+
+    def act(params, obs):
+        ahead = jnp.abs(obs[-1]) < 0.25
+        return jnp.where(ahead, jnp.array([1.0, 0.0, 0.0]), jnp.array([0.0, 0.0, -1.0]))
+
+    roll = rollout(env, act, None, trials=TRIALS, seed=1)
+    horizon = env.config.max_steps
+    assert roll["steps"].max() < horizon // 2  # the early exit is exercised
+
+    benv = batch_env(env, TRIALS, auto_reset=False)
+    step, policy = jax.jit(benv.step), jax.jit(jax.vmap(act, (None, 0)))
+    s = benv.reset(jax.random.key(1))
+    alive = np.ones(TRIALS, bool)
+    outcome, n = np.full(TRIALS, 3), np.zeros(TRIALS, int)
+    pos = [np.asarray(s.info["position"])]
+    for _ in range(horizon):
+        s = step(s, policy(None, s.obs))
+        m = {k: np.asarray(v) > 0 for k, v in s.metrics.items()
+             if k in ("arrived", "collided", "out_of_range")}
+        trunc = np.asarray(s.truncated)
+        code = np.where(m["arrived"], 0, np.where(m["collided"], 1, np.where(
+            m["out_of_range"], 2, 3)))
+        ends = alive & (np.asarray(s.done) | trunc)
+        outcome[ends] = code[ends]
+        n += alive
+        pos.append(np.where(alive[:, None], np.asarray(s.info["position"]), pos[-1]))
+        alive &= ~ends
+    assert not alive.any()
+    assert set(outcome.tolist()) == {OUTCOMES.index("success"), OUTCOMES.index("collision")}
+    np.testing.assert_array_equal(roll["outcome"], outcome)
+    np.testing.assert_array_equal(roll["steps"], n)
+    assert roll["positions"].shape == (horizon + 1, TRIALS, 3)
+    np.testing.assert_allclose(roll["positions"], np.stack(pos), atol=1e-5)

@@ -48,8 +48,8 @@ def make_rollout(env: Env, act, trials: int = 100):
     def run(actor_params, key):
         s0 = benv.reset(key)
 
-        def body(carry, _):
-            state, alive, outcome, n, ret = carry
+        def body(carry):
+            t, state, alive, outcome, n, ret, pos = carry
             action = jax.vmap(act, (None, 0))(actor_params, state.obs)
             nxt = benv.step(state, action)
             m = nxt.metrics
@@ -59,19 +59,27 @@ def make_rollout(env: Env, act, trials: int = 100):
             outcome = jnp.where(ends, code, outcome)
             n = n + alive
             ret = ret + jnp.where(alive, nxt.reward, 0.0)
-            pos = jnp.where(alive[:, None], nxt.info["position"],
-                            state.info["position"])
+            pos = pos.at[t].set(jnp.where(alive[:, None], nxt.info["position"],
+                                          state.info["position"]))
             # Frozen envs keep their last state so their positions stay put.
             state = jax.tree.map(
                 lambda a, b: jnp.where(alive.reshape(alive.shape + (1,) * (a.ndim - 1)),
                                        a, b), nxt, state)
-            return (state, alive & ~ends, outcome, n, ret), pos
+            return t + 1, state, alive & ~ends, outcome, n, ret, pos
 
-        init = (s0, jnp.ones(trials, bool), jnp.full(trials, 3), jnp.zeros(trials,
-                                                                         jnp.int32),
-                jnp.zeros(trials))
-        (_, _, outcome, n, ret), pos = jax.lax.scan(body, init, None, length=steps)
-        pos = jnp.concatenate([s0.info["position"][None], pos])
+        def running(carry):
+            return (carry[0] < steps) & jnp.any(carry[2])
+
+        p0 = s0.info["position"]
+        init = (jnp.zeros((), jnp.int32), s0, jnp.ones(trials, bool), jnp.full(trials, 3),
+                jnp.zeros(trials, jnp.int32), jnp.zeros(trials),
+                jnp.zeros((steps,) + p0.shape, p0.dtype))
+        # Stops once every trial has ended: the steps after it would change nothing
+        # but the positions' rows, each trial frozen where it ended.
+        t, state, _, outcome, n, ret, pos = jax.lax.while_loop(running, body, init)
+        after = jnp.arange(steps)[:, None, None] >= t
+        pos = jnp.where(after, state.info["position"][None], pos)
+        pos = jnp.concatenate([p0[None], pos])
         return pos, outcome, n, s0.info["init_distance"], s0.info["target"], ret
 
     return run
