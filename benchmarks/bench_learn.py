@@ -55,26 +55,46 @@ RECIPES: dict[str, Path | None] = {
     "fast_cpu": CONFIG_DIR / "fast_cpu.yaml",
     "fast_gpu": CONFIG_DIR / "fast_gpu.yaml",
 }
+#: Contenders another library trains: name -> (its script, the config whose task and
+#: hyper-parameters it takes). ``sb3_td3``: stable-baselines3's TD3 on the gymnasium
+#: adapter (CPU torch), ``benchmarks/learn_sb3.py``.
+EXTERNAL: dict[str, tuple[Path, Path]] = {
+    "sb3_td3": (Path(__file__).resolve().parent / "learn_sb3.py",
+                CONFIG_DIR / "fast_cpu.yaml"),
+}
 
 
 def recipe_path(name: str) -> Path | None:
     """The config file of a recipe name (or a YAML path); SystemExit if neither."""
     if name in RECIPES:
         return RECIPES[name]
+    if name in EXTERNAL:
+        return EXTERNAL[name][1]
     path = Path(name)
     if path.suffix in (".yaml", ".yml") and path.is_file():
         return path.resolve()
     raise SystemExit(f"bench_learn: recipe {name!r} is neither one of "
-                     f"{', '.join(RECIPES)} nor a YAML file")
+                     f"{', '.join([*RECIPES, *EXTERNAL])} nor a YAML file")
 
 
 def recipe_name(name: str) -> str:
-    return name if name in RECIPES else Path(name).stem
+    return name if name in RECIPES or name in EXTERNAL else Path(name).stem
 
 
 def train_command(config: Path | None, seed: int, run_dir: Path, *,
                   scene: str = "urban", obs: str = "sensors",
-                  overrides: Sequence[str] = (), compile_cache: bool = True) -> list[str]:
+                  overrides: Sequence[str] = (), compile_cache: bool = True,
+                  script: Path | None = None) -> list[str]:
+    """``python -m uavjax.train …``, or with ``script`` (an :data:`EXTERNAL` trainer)
+    ``python SCRIPT`` with the same scene, obs, seed, run dir, config and overrides."""
+    if script is not None:
+        cmd = [sys.executable, str(script), "--scene", scene, "--obs", obs,
+               "--seed", str(seed), "--run-dir", str(run_dir)]
+        if config is not None:
+            cmd += ["--config", str(config)]
+        if not compile_cache:
+            cmd.append("--no-compile-cache")
+        return cmd + list(overrides)
     cmd = [sys.executable, "-m", "uavjax.train", "--scene", scene, "--obs", obs,
            "--seed", str(seed), "--run-dir", str(run_dir), "--no-progress"]
     if not compile_cache:
@@ -87,12 +107,13 @@ def train_command(config: Path | None, seed: int, run_dir: Path, *,
 def run_one(config: Path | None, seed: int, run_dir: Path, *, scene: str = "urban",
             obs: str = "sensors", overrides: Sequence[str] = (),
             max_s: float | None = None, poll_s: float = 0.2,
-            compile_cache: bool = True) -> dict[str, Any]:
+            compile_cache: bool = True, script: Path | None = None) -> dict[str, Any]:
     """One training run in a fresh process; its metrics lines stamped with the time
     since launch (``t_s``). Killed after ``max_s`` (then no final evaluation).
-    ``compile_cache=False`` passes ``--no-compile-cache``: every run compiles."""
+    ``compile_cache=False`` passes ``--no-compile-cache``: every run compiles.
+    ``script``: an :data:`EXTERNAL` trainer instead of ``uavjax.train``."""
     cmd = train_command(config, seed, run_dir, scene=scene, obs=obs,
-                        overrides=overrides, compile_cache=compile_cache)
+                        overrides=overrides, compile_cache=compile_cache, script=script)
     metrics = run_dir / "metrics.jsonl"
     log = run_dir.parent / f"{run_dir.name}.log"
     run_dir.parent.mkdir(parents=True, exist_ok=True)
@@ -274,13 +295,14 @@ def run_contenders(recipes: Sequence[str], seeds: Sequence[int], runs_dir: Path,
     for recipe in recipes:
         config = recipe_path(recipe)
         name = recipe_name(recipe)
+        script = EXTERNAL[recipe][0] if recipe in EXTERNAL else None
         runs = []
         for seed in seeds:
             run_dir = runs_dir / f"{name}-s{seed}"
             print(f"# {name} seed {seed}: {run_dir}", flush=True)
             run = run_one(config, seed, run_dir, scene=scene, obs=obs,
                           overrides=overrides, max_s=max_s,
-                          compile_cache=compile_cache)
+                          compile_cache=compile_cache, script=script)
             curve = best_so_far(run["points"])
             last = f"best val SR {curve[-1]['sr']:.2f}" if curve else "no validation"
             sr = run["eval"]["sr"] if run["eval"] else None
@@ -290,6 +312,8 @@ def run_contenders(recipes: Sequence[str], seeds: Sequence[int], runs_dir: Path,
             "config": None if config is None else str(config.relative_to(ROOT)
                                                       if config.is_relative_to(ROOT)
                                                       else config),
+            "trainer": "uavjax.train" if script is None else str(
+                script.relative_to(ROOT)),
             "runs": runs, "summary": summarise(runs)}
     return contenders
 
@@ -297,7 +321,8 @@ def run_contenders(recipes: Sequence[str], seeds: Sequence[int], runs_dir: Path,
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--recipes", type=common.str_list, default=["paper", "fast_cpu"],
-                   help=f"comma-separated: {', '.join(RECIPES)} or YAML paths")
+                   help=f"comma-separated: {', '.join([*RECIPES, *EXTERNAL])} or YAML "
+                   "paths")
     p.add_argument("--seeds", type=int, default=3, help="seeds per contender")
     p.add_argument("--seed0", type=int, default=0, help="first seed")
     p.add_argument("--scene", default="urban")
