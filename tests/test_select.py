@@ -127,3 +127,28 @@ def _like(run_dir):
     from uavjax.pipeline.runs import load_run
 
     return load_run(run_dir).params
+
+
+def test_select_trials_and_select_from(selected_run, tmp_path):
+    """``train.select_trials``: the validations fly that many trials (the evaluation
+    keeps ``eval_trials``); ``train.select_from``: none before that many env steps.
+    Off (0, the defaults): ``eval_trials`` trials, from the first learning chunk."""
+    assert json.loads((selected_run / "best_policy.json").read_text())[
+        "validation_trials"] == 4
+    d = tmp_path / "r"
+    assert train.main([*TINY, "--total-episodes", "30", "train.select_every=1",
+                       "train.select_trials=7", "train.select_from=240",
+                       "--run-dir", str(d)]) == 0
+    lines = read_jsonl(d / "metrics.jsonl")
+    # 80 env steps a chunk, learning from the first: validations from chunk 3 on.
+    assert [m["chunk"] for m in lines if "val/sr" in m] == [
+        m["chunk"] for m in lines if m["env_steps"] >= 240]
+    assert len(lines) >= 4
+    info = json.loads((d / "best_policy.json").read_text())
+    assert info["validation_trials"] == 7 and info["env_steps"] >= 240
+    # The saved parameters flown again on those 7 validation trials give the same SR.
+    val = evaluate_run(d, 7, seed=54321, out=tmp_path / "v")
+    assert val["trials"] == 7 and val["sr"] == info["sr"]
+    assert json.loads((d / "eval.json").read_text())["trials"] == 4
+    with pytest.raises(ConfigError, match="select_trials"):
+        run_config(overrides=["train.select_trials=-1"])

@@ -71,6 +71,12 @@ class TrainConfig:
         "end, and evaluate the best one (0: evaluate the last policy)")
     select_seed: int = bounded(
         54321, 0, doc="seed of the validation targets (must differ from eval_seed)")
+    select_from: int = bounded(
+        0, 0, doc="validate only once this many env steps are collected (0: from the "
+        "start); the last policy is validated in any case")
+    select_trials: int = bounded(
+        0, 0, doc="trials of each validation (0: eval_trials); more trials, a "
+        "selection less flattered by the luck of one validation")
     select_target: bool = bounded(
         True, doc="validate the target (Polyak-averaged) actor too, as a candidate of "
         "its own")

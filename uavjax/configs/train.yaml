@@ -16,6 +16,10 @@ select_every: 10          # validate the policy (eval_trials trials, select_seed
                           # many chunks and at the end; the best one is evaluated and kept
                           # in best_policy.msgpack (0: evaluate the last policy)
 select_seed: 54321        # seed of the validation targets (≠ eval_seed)
+select_from: 0            # validate only from this many env steps on (0: from the
+                          # start); the last policy is validated in any case
+select_trials: 0          # trials of each validation (0: eval_trials); more trials pick
+                          # a policy less flattered by one validation's luck
 select_target: true       # at each validation, the target (Polyak-averaged) actor flies the
                           # same trials as a candidate of its own
 max_env_steps: 0          # also stop after this many env steps (0: no limit)

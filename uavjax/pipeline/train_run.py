@@ -178,7 +178,8 @@ def summary_line(stats: dict[str, Any], rates: dict[str, Any]) -> str:
 
 class PolicySelection:
     """Policy selection (``train.select_every``): the deterministic policy flies the
-    validation trials (``select_seed``) every few chunks and at the end; the best one by
+    validation trials (``select_trials`` of them, default ``eval_trials``; seed
+    ``select_seed``) every few chunks and at the end; the best one by
     (SR, −weighted ASS) is kept in ``best_policy.msgpack`` and is what the evaluation
     flies. With ``train.select_target`` the target actor (the actor's Polyak average, a
     steadier policy) flies the same trials as a candidate of its own. A candidate's key
@@ -190,9 +191,12 @@ class PolicySelection:
     def __init__(self, trainer: Trainer, run_dir: Path, run_eval: Any):
         self.trainer, self.run_dir, self.run_eval = trainer, run_dir, run_eval
         tc = trainer.config.train
-        self.trials, self.seed = tc.eval_trials, tc.select_seed
+        self.trials, self.seed = tc.select_trials or tc.eval_trials, tc.select_seed
+        if self.trials != tc.eval_trials and run_eval is not None:  # its own compile
+            self.run_eval = make_rollout(trainer.env, trainer.act, self.trials)
         self.candidates = ("online", "target") if tc.select_target else ("online",)
         self.best = None  # the key of the saved policy
+        self.validated = None  # the chunk validated last
 
     def resume(self, like: Any, chunk: int) -> None:
         """Takes up the policy saved before the checkpoint of ``chunk`` (one saved
@@ -213,6 +217,7 @@ class PolicySelection:
         """Validation metrics of each actor (``{which: params}``); saves one whose key
         beats the best yet."""
         out = {}
+        self.validated = chunk
         for which, params in actors.items():
             m, _ = evaluate_policy(self.trainer.env, self.trainer.act, params,
                                    self.trials, self.seed, run=self.run_eval)
@@ -261,7 +266,7 @@ def final_evaluation(trainer: Trainer, run_dir: Path, run_eval: Any,
                                       tc.eval_trials, tc.eval_seed, run=run_eval)
     selected = None
     if selection is not None:
-        if selection.best is None or selection.best[1] != chunk:
+        if selection.best is None or selection.validated != chunk:
             selection.validate(chunk, episodes, env_steps, final_actors)  # last competes
         params, selected = load_policy(
             run_dir, jax.eval_shape(lambda: final_actors["online"]))
@@ -387,6 +392,7 @@ def train_run(trainer: Trainer, run_dir: Path, *, resume: bool = False,
                                        int(ts.env_steps), dt,
                                        time.perf_counter() - wall0)
             if (selection is not None and chunk % tc.select_every == 0
+                    and int(ts.env_steps) >= tc.select_from
                     and bool(np.any(out["learning"]))):
                 # with several processes, host_actor is a collective
                 actors = {w: host_actor(w) for w in selection.candidates}
