@@ -57,16 +57,23 @@ VARIANTS: dict[str, tuple[str, list[str]]] = {
                      ["env.rewards.kind=paper", "env.obs_target_height=false"]),
     "shaping_gamma": ("progress shaping with γ_s matched to the agent's γ (0.98)",
                       ["env.rewards.progress_gamma=0.98"]),
-    "select_every_20": ("half as many validations (every 20 chunks)",
-                        ["train.select_every=20"]),
-    "no_target_actor": ("validate the online actor only",
-                        ["train.select_target=false"]),
+    "select_every_10": ("half as many validations (every 10 chunks)",
+                        ["train.select_every=10"]),
+    "target_actor": ("validate the target actor too", ["train.select_target=true"]),
+    "select_100": ("100 validation trials (eval_trials), not 200",
+                   ["train.select_trials=0"]),
+    "old_selection": ("the selection of train.yaml: every 10 chunks from the start, 100 "
+                      "trials, online and target actor",
+                      ["train.select_from=0", "train.select_every=10",
+                       "train.select_trials=0", "train.select_target=true"]),
+    "budget_160k": ("an env-step budget of 160k, not 192k", ["train.max_env_steps=160000"]),
+    "budget_176k": ("an env-step budget of 176k, not 192k", ["train.max_env_steps=176000"]),
 }
 
 
 #: The default set: the levers the recipe's lines stand for (``--variants all``: every one).
 CORE = ("recipe", "n_step_1", "layer_norm", "paper_widths", "u_8", "batch_256",
-        "tuned_lr", "paper_reward")
+        "tuned_lr", "paper_reward", "old_selection", "budget_176k")
 
 
 def main(argv: list[str] | None = None) -> int:

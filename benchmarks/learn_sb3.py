@@ -13,11 +13,12 @@ critic's learning rates (a subclass gives SB3 its second rate) and uniform explo
 noise U(−c, c). Not carried over (the script stops with a message if the config asks):
 critic layer norm, gradient clipping, DDPG.
 
-Every ``train.select_every × train.chunk_iters`` iterations, and at the end, the online
-and the target actor fly the validation trials (``train.eval_trials`` trials,
-``train.select_seed``) through ``uavjax.evaluation.make_rollout`` — the actor's weights
-copied into a JAX MLP, so the trials are those a ``uavjax.train`` run of the same config
-flies —; the best by (SR, −weighted ASS) flies the evaluation trials
+Every ``train.select_every × train.chunk_iters`` iterations from ``train.select_from``
+env steps on, and at the end, the online actor (and with ``train.select_target`` the
+target actor) flies the validation trials (``train.select_trials`` trials, default
+``train.eval_trials``; ``train.select_seed``) through
+``uavjax.evaluation.make_rollout`` — the actor's weights copied into a JAX MLP, so the
+trials are those a ``uavjax.train`` run of the same config flies —; the best by (SR, −weighted ASS) flies the evaluation trials
 (``train.eval_seed``) at the end. ``metrics.jsonl`` gets a line per
 ``train.chunk_iters`` iterations (``val/sr``, ``val/target_sr`` on validations) and
 ``eval.json`` the evaluation, as a ``uavjax.train`` run dir has them. Training stops at
@@ -155,6 +156,9 @@ def main(argv: list[str] | None = None) -> int:
                        "n_critics": ac.num_critics, "activation_fn": torch.nn.ReLU},
         seed=args.seed, device="cpu", verbose=0)
     run = make_rollout(env, mlp_act, tc.eval_trials)
+    val_trials = tc.select_trials or tc.eval_trials
+    run_val = run if val_trials == tc.eval_trials else make_rollout(env, mlp_act,
+                                                                    val_trials)
     chunk_steps = tc.chunk_iters * tc.num_envs
     metrics = open(run_dir / "metrics.jsonl", "w")
 
@@ -168,11 +172,13 @@ def main(argv: list[str] | None = None) -> int:
             self.updates0, self.t_chunk = 0, time.perf_counter()
 
         def validate(self, stats: dict[str, Any]) -> None:
-            for which, net in (("online", self.model.actor),
-                               ("target", self.model.actor_target)):
+            actors = [("online", self.model.actor)]
+            if tc.select_target:
+                actors.append(("target", self.model.actor_target))
+            for which, net in actors:
                 params = actor_params(net)
-                m, _ = evaluate_policy(env, mlp_act, params, tc.eval_trials,
-                                       tc.select_seed, run=run)
+                m, _ = evaluate_policy(env, mlp_act, params, val_trials,
+                                       tc.select_seed, run=run_val)
                 ass = m["weighted_ass"]
                 key = ((m["sr"], -ass if ass is not None else -math.inf), self.chunk,
                        1 if which == "online" else 0)
@@ -195,7 +201,8 @@ def main(argv: list[str] | None = None) -> int:
                      "updates_per_s": (updates - self.updates0) / (now - self.t_chunk)}
             self.updates0 = updates
             if (tc.select_every and self.chunk % tc.select_every == 0
-                    and self.num_timesteps > tc.warmup_steps):
+                    and self.num_timesteps > tc.warmup_steps
+                    and self.num_timesteps >= tc.select_from):
                 self.validate(stats)
             metrics.write(json.dumps(stats) + "\n")
             metrics.flush()

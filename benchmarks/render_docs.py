@@ -835,6 +835,7 @@ block("learn_cpu", f"{RESULTS}/learn_fast_cpu.json")(_learn_table)
 #: name -> (render function, sources), registered once the sources exist.
 PENDING = {
     "ablate_fast_cpu": (_ablate_table, (f"{RESULTS}/ablate_fast_cpu.json",)),
+    "learn_sb3_cpu": (_learn_table, (f"{RESULTS}/learn_sb3_cpu.json",)),
     "learn_gpu": (_learn_table, (f"{RESULTS}/learn_fast_gpu.json",
                                  f"{RESULTS}/learn_others_gpu.json")),
 }
