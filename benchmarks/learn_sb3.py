@@ -16,7 +16,7 @@ critic layer norm, gradient clipping, DDPG.
 Every ``train.select_every × train.chunk_iters`` iterations from ``train.select_from``
 env steps on, and at the end, the online actor (and with ``train.select_target`` the
 target actor) flies the validation trials (``train.select_trials`` trials, default
-``train.eval_trials``; ``train.select_seed``) through
+``train.eval_trials``, in sets of ``eval_trials`` from ``train.select_seed`` on) through
 ``uavjax.evaluation.make_rollout`` — the actor's weights copied into a JAX MLP, so the
 trials are those a ``uavjax.train`` run of the same config flies —; the best by (SR, −weighted ASS) flies the evaluation trials
 (``train.eval_seed``) at the end. ``metrics.jsonl`` gets a line per
@@ -48,7 +48,12 @@ import numpy as np  # noqa: E402
 
 from uavjax import compile_cache  # noqa: E402
 from uavjax.config import ConfigError  # noqa: E402
-from uavjax.evaluation import evaluate_policy, make_rollout  # noqa: E402
+from uavjax.evaluation import (  # noqa: E402
+    evaluate_policy,
+    make_rollout,
+    rollout,
+    summarize,
+)
 from uavjax.training import run_config, run_env  # noqa: E402
 
 
@@ -156,9 +161,13 @@ def main(argv: list[str] | None = None) -> int:
                        "n_critics": ac.num_critics, "activation_fn": torch.nn.ReLU},
         seed=args.seed, device="cpu", verbose=0)
     run = make_rollout(env, mlp_act, tc.eval_trials)
-    val_trials = tc.select_trials or tc.eval_trials
-    run_val = run if val_trials == tc.eval_trials else make_rollout(env, mlp_act,
-                                                                    val_trials)
+    sets = (tc.select_trials or tc.eval_trials) // tc.eval_trials  # as uavjax.train
+
+    def fly(params):
+        rolls = [rollout(env, mlp_act, params, tc.eval_trials, tc.select_seed + i,
+                         run=run) for i in range(sets)]
+        return summarize(*(np.concatenate([r[k] for r in rolls])
+                           for k in ("outcome", "steps", "distance")))
     chunk_steps = tc.chunk_iters * tc.num_envs
     metrics = open(run_dir / "metrics.jsonl", "w")
 
@@ -177,8 +186,7 @@ def main(argv: list[str] | None = None) -> int:
                 actors.append(("target", self.model.actor_target))
             for which, net in actors:
                 params = actor_params(net)
-                m, _ = evaluate_policy(env, mlp_act, params, val_trials,
-                                       tc.select_seed, run=run_val)
+                m = fly(params)
                 ass = m["weighted_ass"]
                 key = ((m["sr"], -ass if ass is not None else -math.inf), self.chunk,
                        1 if which == "online" else 0)

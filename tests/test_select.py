@@ -137,7 +137,7 @@ def test_select_trials_and_select_from(selected_run, tmp_path):
         "validation_trials"] == 4
     d = tmp_path / "r"
     assert train.main([*TINY, "--total-episodes", "30", "train.select_every=1",
-                       "train.select_trials=7", "train.select_from=240",
+                       "train.select_trials=8", "train.select_from=240",
                        "--run-dir", str(d)]) == 0
     lines = read_jsonl(d / "metrics.jsonl")
     # 80 env steps a chunk, learning from the first: validations from chunk 3 on.
@@ -145,10 +145,15 @@ def test_select_trials_and_select_from(selected_run, tmp_path):
         m["chunk"] for m in lines if m["env_steps"] >= 240]
     assert len(lines) >= 4
     info = json.loads((d / "best_policy.json").read_text())
-    assert info["validation_trials"] == 7 and info["env_steps"] >= 240
-    # The saved parameters flown again on those 7 validation trials give the same SR.
-    val = evaluate_run(d, 7, seed=54321, out=tmp_path / "v")
-    assert val["trials"] == 7 and val["sr"] == info["sr"]
+    assert info["validation_trials"] == 8 and info["env_steps"] >= 240
+    # The saved parameters flown again on the two sets of 4 validation trials (seeds
+    # 54321 and 54322) give the SR it was saved with.
+    a = evaluate_run(d, 4, seed=54321, out=tmp_path / "a")
+    b = evaluate_run(d, 4, seed=54322, out=tmp_path / "b")
+    assert a["policy_chunk"] == info["chunk"]
+    assert (a["successes"] + b["successes"]) / 8 == info["sr"]
     assert json.loads((d / "eval.json").read_text())["trials"] == 4
-    with pytest.raises(ConfigError, match="select_trials"):
-        run_config(overrides=["train.select_trials=-1"])
+    with pytest.raises(ConfigError, match="select_trials: 6 is not a multiple"):
+        run_config(overrides=["train.select_trials=6", "train.eval_trials=4"])
+    with pytest.raises(ConfigError, match="must not include eval_seed"):
+        run_config(overrides=["train.select_trials=300", "train.select_seed=12344"])

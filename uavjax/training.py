@@ -75,8 +75,9 @@ class TrainConfig:
         0, 0, doc="validate only once this many env steps are collected (0: from the "
         "start); the last policy is validated in any case")
     select_trials: int = bounded(
-        0, 0, doc="trials of each validation (0: eval_trials); more trials, a "
-        "selection less flattered by the luck of one validation")
+        0, 0, doc="trials of each validation (0: eval_trials), a multiple k of "
+        "eval_trials: k sets of eval_trials trials, seeds select_seed … select_seed + "
+        "k − 1; more trials, a selection less flattered by the luck of one validation")
     select_target: bool = bounded(
         True, doc="validate the target (Polyak-averaged) actor too, as a candidate of "
         "its own")
@@ -89,6 +90,15 @@ class TrainConfig:
             raise ConfigError(f"select_seed: must differ from eval_seed ({self.eval_seed}):"
                               " the policy is chosen on validation trials, not on the "
                               "evaluation's own")
+        sets = (self.select_trials or self.eval_trials) // self.eval_trials
+        if self.select_trials % self.eval_trials:
+            raise ConfigError(f"select_trials: {self.select_trials} is not a multiple "
+                              f"of eval_trials ({self.eval_trials})")
+        if self.select_every and self.select_seed < self.eval_seed < (
+                self.select_seed + sets):
+            raise ConfigError(f"select_seed: the validation sets' seeds {self.select_seed}"
+                              f"…{self.select_seed + sets - 1} must not include eval_seed "
+                              f"({self.eval_seed})")
         if self.devices != "all" and not (
                 isinstance(self.devices, int) and self.devices >= 1):
             raise ConfigError(f"devices: expected all or a count >= 1, got "

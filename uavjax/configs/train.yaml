@@ -18,8 +18,9 @@ select_every: 10          # validate the policy (eval_trials trials, select_seed
 select_seed: 54321        # seed of the validation targets (≠ eval_seed)
 select_from: 0            # validate only from this many env steps on (0: from the
                           # start); the last policy is validated in any case
-select_trials: 0          # trials of each validation (0: eval_trials); more trials pick
-                          # a policy less flattered by one validation's luck
+select_trials: 0          # trials of each validation (0: eval_trials), a multiple k of
+                          # eval_trials: k sets, seeds select_seed … select_seed + k − 1;
+                          # more trials pick a policy less flattered by one draw's luck
 select_target: true       # at each validation, the target (Polyak-averaged) actor flies the
                           # same trials as a candidate of its own
 max_env_steps: 0          # also stop after this many env steps (0: no limit)

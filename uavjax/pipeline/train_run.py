@@ -29,7 +29,13 @@ from tqdm import tqdm
 
 from uavjax import distributed
 from uavjax.checkpoint import BEST_POLICY, load_policy, save_policy
-from uavjax.evaluation import OUTCOMES, evaluate_policy, make_rollout
+from uavjax.evaluation import (
+    OUTCOMES,
+    evaluate_policy,
+    make_rollout,
+    rollout,
+    summarize,
+)
 from uavjax.files import write_atomic
 from uavjax.pipeline.evaluate_run import jsonl, trial_records
 from uavjax.pipeline.exits import EXIT_DIVERGED, EXIT_OK
@@ -192,8 +198,9 @@ class PolicySelection:
         self.trainer, self.run_dir, self.run_eval = trainer, run_dir, run_eval
         tc = trainer.config.train
         self.trials, self.seed = tc.select_trials or tc.eval_trials, tc.select_seed
-        if self.trials != tc.eval_trials and run_eval is not None:  # its own compile
-            self.run_eval = make_rollout(trainer.env, trainer.act, self.trials)
+        # select_trials / eval_trials sets of eval_trials trials (seeds select_seed,
+        # select_seed + 1, …), flown by the evaluation's compiled rollout
+        self.sets = self.trials // tc.eval_trials
         self.candidates = ("online", "target") if tc.select_target else ("online",)
         self.best = None  # the key of the saved policy
         self.validated = None  # the chunk validated last
@@ -212,6 +219,18 @@ class PolicySelection:
         elif found is not None:
             (self.run_dir / BEST_POLICY).unlink()
 
+    def fly(self, params: Any) -> dict[str, Any]:
+        """The validation metrics of one actor (over all ``self.sets`` sets)."""
+        env, act = self.trainer.env, self.trainer.act
+        if self.sets == 1:
+            return evaluate_policy(env, act, params, self.trials, self.seed,
+                                   run=self.run_eval)[0]
+        per = self.trials // self.sets
+        rolls = [rollout(env, act, params, per, self.seed + i, run=self.run_eval)
+                 for i in range(self.sets)]
+        return summarize(*(np.concatenate([r[k] for r in rolls])
+                           for k in ("outcome", "steps", "distance")))
+
     def validate(self, chunk: int, episodes: int, env_steps: int,
                  actors: dict[str, Any]) -> dict[str, dict[str, Any]]:
         """Validation metrics of each actor (``{which: params}``); saves one whose key
@@ -219,8 +238,7 @@ class PolicySelection:
         out = {}
         self.validated = chunk
         for which, params in actors.items():
-            m, _ = evaluate_policy(self.trainer.env, self.trainer.act, params,
-                                   self.trials, self.seed, run=self.run_eval)
+            m = self.fly(params)
             ass = m["weighted_ass"]
             score = (m["sr"], -ass if ass is not None else -math.inf)
             key = (score, chunk, self.RANK[which])
