@@ -129,6 +129,7 @@ def _like(run_dir):
     return load_run(run_dir).params
 
 
+@pytest.mark.slow
 def test_select_trials_and_select_from(selected_run, tmp_path):
     """``train.select_trials``: the validations fly that many trials (the evaluation
     keeps ``eval_trials``); ``train.select_from``: none before that many env steps.
