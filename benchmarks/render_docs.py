@@ -879,6 +879,8 @@ def _hitl_grid(data):
 HITL_GRIDS = {f"hitl_{s}_{a}": (_hitl_grid, (f"{RESULTS}/grid_hitl_{s}_{a}_gpu.json",))
               for s in ("urban", "rural", "forest") for a in ("td3", "ddpg")}
 
+block("hitl_urban_td3_cpu", f"{RESULTS}/grid_hitl_urban_td3_cpu.json")(_hitl_grid)
+
 
 # Several UAVs per world (benchmarks/bench_multi.py); a GPU JSON would get a multi_gpu
 # block of its own.
