@@ -426,6 +426,16 @@ class Runner:
         return {"status": "done", "rc": 0, "log": str(log)}
 
 
+def _children_hear_sigint() -> None:
+    """A shell starts a background job with SIGINT ignored, and a child inherits that
+    across exec, so a training would never see the time limit's SIGINT (and be killed
+    60 s later, its checkpoint not saved cleanly). Python's own handler here means every
+    child starts with the default disposition and turns SIGINT into KeyboardInterrupt."""
+    if (threading.current_thread() is threading.main_thread()
+            and signal.getsignal(signal.SIGINT) is signal.SIG_IGN):
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
 def run_jobs(todo: Sequence[Job], jobs: int = 1, time_limit: float | None = None,
              python: str = sys.executable) -> dict[str, dict[str, Any]]:
     """Runs ``todo`` ``jobs`` at a time (interrupted after ``time_limit`` s);
@@ -434,6 +444,7 @@ def run_jobs(todo: Sequence[Job], jobs: int = 1, time_limit: float | None = None
     if not todo:
         return statuses
     deadline = None if time_limit is None else time.monotonic() + time_limit
+    _children_hear_sigint()
     runner = Runner(deadline, python)
     start = time.monotonic()
 
