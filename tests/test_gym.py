@@ -126,6 +126,13 @@ def test_sb3_vec_env_convention(urban):
             assert infos[i]["terminal_observation"].shape == (20,)
             assert infos[i]["episode"]["l"] >= 1
     assert ended >= 3
+    # The batched env's methods and attributes, once for every index asked for.
+    out = sb3.env_method("reset", seed=5, indices=[0, 2])
+    assert len(out) == 2 and out[0] is out[1]
+    np.testing.assert_array_equal(out[0][0], venv.reset(seed=5)[0])
+    assert sb3.get_attr("num_envs") == [3, 3, 3]
+    with pytest.raises(AttributeError, match="no method 'fly_home'"):
+        sb3.env_method("fly_home")
 
 
 def test_bad_input_is_a_one_line_error(urban):

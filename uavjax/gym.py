@@ -479,7 +479,13 @@ def sb3_vec_env(venv: UAVVectorEnv):
             setattr(self.venv, attr_name, value)
 
         def env_method(self, method_name, *args, indices=None, **kwargs):
-            raise NotImplementedError("the uavjax vector env has no per-env methods")
+            """The envs share one batched env: its method is called once, and its
+            result stands for every index asked for (as :meth:`get_attr` does)."""
+            method = getattr(self.venv, method_name, None)
+            if not callable(method):
+                raise AttributeError(f"the uavjax vector env has no method {method_name!r}")
+            result = method(*args, **kwargs)
+            return [result] * len(self._get_indices(indices))
 
         def env_is_wrapped(self, wrapper_class, indices=None):
             return [False] * len(self._get_indices(indices))
