@@ -287,12 +287,47 @@ def train_uavjax(args, log) -> dict[str, Any]:
             "load_1min": _load()}
 
 
+def sb3_td3(ac, tc, env, seed: int, **kwargs):
+    """stable-baselines3's TD3 with uavjax's hyper-parameters (``ac`` the agent config,
+    ``tc`` the train config) on the SB3 vector env ``env``; ``kwargs`` go to ``TD3``.
+
+    Two things SB3 lacks are added: uavjax's exploration noise U(−c, c) (SB3 has
+    Gaussian and OU only), drawn from NumPy's global generator (seeded by SB3), as
+    SB3's own noises are — SB3 deep-copies the noise once per env, and copies of a
+    private generator would draw the same noise for every env; and separate actor and
+    critic learning rates (SB3 has one)."""
+    import torch  # noqa: PLC0415
+    from stable_baselines3 import TD3  # noqa: PLC0415
+    from stable_baselines3.common.noise import ActionNoise  # noqa: PLC0415
+
+    class UniformNoise(ActionNoise):
+        def __call__(self):
+            return np.random.uniform(-ac.explore_noise, ac.explore_noise,  # noqa: NPY002
+                                     env.action_space.shape).astype(np.float32)
+
+    class TwoRateTD3(TD3):
+        def _update_learning_rate(self, optimizers):
+            for opt, lr in zip(optimizers, (ac.actor_lr, ac.critic_lr), strict=True):
+                for group in opt.param_groups:
+                    group["lr"] = lr
+            self.logger.record("train/learning_rate", ac.actor_lr)
+
+    return TwoRateTD3(
+        "MlpPolicy", env, learning_rate=ac.actor_lr, buffer_size=tc.buffer_capacity,
+        learning_starts=tc.warmup_steps, batch_size=ac.batch_size, tau=ac.tau,
+        gamma=ac.gamma, train_freq=(1, "step"), gradient_steps=tc.updates_per_iter,
+        action_noise=UniformNoise(), policy_delay=ac.policy_delay,
+        target_policy_noise=ac.target_noise, target_noise_clip=ac.target_noise_clip,
+        policy_kwargs={"net_arch": {"pi": list(ac.actor_hidden),
+                                    "qf": list(ac.critic_hidden)},
+                       "n_critics": ac.num_critics, "activation_fn": torch.nn.ReLU},
+        seed=seed, device="cpu", verbose=0, **kwargs)
+
+
 def train_sb3(args, log) -> dict[str, Any]:
     """stable-baselines3 TD3 with uavjax's hyper-parameters on the vector adapter."""
     import torch  # noqa: PLC0415
-    from stable_baselines3 import TD3  # noqa: PLC0415
     from stable_baselines3.common.callbacks import BaseCallback  # noqa: PLC0415
-    from stable_baselines3.common.noise import ActionNoise  # noqa: PLC0415
 
     import uavjax.gym as ugym  # noqa: PLC0415
     from uavjax.training import run_config  # noqa: PLC0415
@@ -303,47 +338,12 @@ def train_sb3(args, log) -> dict[str, Any]:
     if args.torch_threads:
         torch.set_num_threads(args.torch_threads)
 
-    class UniformNoise(ActionNoise):
-        """uavjax's exploration noise U(−c, c) (SB3 has Gaussian and OU only).
-
-        NumPy's global generator (seeded by SB3), as SB3's own noises use: SB3 deep-
-        copies the noise once per env, and copies of a private generator would draw
-        the same noise for every env.
-        """
-
-        def __init__(self, scale: float, shape: tuple[int, ...]):
-            super().__init__()
-            self.scale, self.shape = scale, shape
-
-        def __call__(self):
-            noise = np.random.uniform(-self.scale, self.scale, self.shape)  # noqa: NPY002
-            return noise.astype(np.float32)
-
-    class TwoRateTD3(TD3):
-        """TD3 with separate actor and critic learning rates, as uavjax (SB3 has one)."""
-
-        def _update_learning_rate(self, optimizers):
-            for opt, lr in zip(optimizers, (ac.actor_lr, ac.critic_lr), strict=True):
-                for group in opt.param_groups:
-                    group["lr"] = lr
-            self.logger.record("train/learning_rate", ac.actor_lr)
-
     venv = ugym.UAVVectorEnv(tc.num_envs, SCENE, "sensors")
     venv.reset(seed=args.seed)
     venv.step(np.zeros((tc.num_envs, 3), np.float32))  # compile before SB3 starts
     env = ugym.sb3_vec_env(venv)
     env.seed(args.seed)
-    model = TwoRateTD3(
-        "MlpPolicy", env, learning_rate=ac.actor_lr, buffer_size=tc.buffer_capacity,
-        learning_starts=tc.warmup_steps, batch_size=ac.batch_size, tau=ac.tau,
-        gamma=ac.gamma, train_freq=(1, "step"), gradient_steps=tc.updates_per_iter,
-        action_noise=UniformNoise(ac.explore_noise, (3,)),
-        policy_delay=ac.policy_delay, target_policy_noise=ac.target_noise,
-        target_noise_clip=ac.target_noise_clip,
-        policy_kwargs={"net_arch": {"pi": list(ac.actor_hidden),
-                                    "qf": list(ac.critic_hidden)},
-                       "n_critics": ac.num_critics, "activation_fn": torch.nn.ReLU},
-        seed=args.seed, device="cpu", verbose=0)
+    model = sb3_td3(ac, tc, env, args.seed)
     eval_env = venv.uav_env
 
     class Clock(BaseCallback):

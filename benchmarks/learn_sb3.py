@@ -46,6 +46,7 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
+from benchmarks.bench_peers import sb3_td3  # noqa: E402
 from uavjax import compile_cache  # noqa: E402
 from uavjax.config import ConfigError  # noqa: E402
 from uavjax.evaluation import (  # noqa: E402
@@ -114,9 +115,7 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit(f"learn_sb3: {e}") from None
 
     import torch  # noqa: PLC0415
-    from stable_baselines3 import TD3  # noqa: PLC0415
     from stable_baselines3.common.callbacks import BaseCallback  # noqa: PLC0415
-    from stable_baselines3.common.noise import ActionNoise  # noqa: PLC0415
 
     import uavjax.gym as ugym  # noqa: PLC0415
 
@@ -131,35 +130,8 @@ def main(argv: list[str] | None = None) -> int:
     venv.reset(seed=args.seed)
     env_sb3 = ugym.sb3_vec_env(venv)
     env_sb3.seed(args.seed)
-    a_dim = env.action_size
 
-    class UniformNoise(ActionNoise):
-        """U(−c, c) per env and action (NumPy's global generator, seeded by SB3)."""
-
-        def __call__(self):
-            return np.random.uniform(-ac.explore_noise, ac.explore_noise,  # noqa: NPY002
-                                     (a_dim,)).astype(np.float32)
-
-    class TwoRateTD3(TD3):
-        """TD3 with separate actor and critic learning rates (SB3 has one)."""
-
-        def _update_learning_rate(self, optimizers):
-            for opt, lr in zip(optimizers, (ac.actor_lr, ac.critic_lr), strict=True):
-                for group in opt.param_groups:
-                    group["lr"] = lr
-            self.logger.record("train/learning_rate", ac.actor_lr)
-
-    model = TwoRateTD3(
-        "MlpPolicy", env_sb3, learning_rate=ac.actor_lr, buffer_size=tc.buffer_capacity,
-        learning_starts=tc.warmup_steps, batch_size=ac.batch_size, tau=ac.tau,
-        gamma=ac.gamma, train_freq=(1, "step"), gradient_steps=tc.updates_per_iter,
-        action_noise=UniformNoise(), n_steps=ac.n_step,
-        policy_delay=ac.policy_delay, target_policy_noise=ac.target_noise,
-        target_noise_clip=ac.target_noise_clip,
-        policy_kwargs={"net_arch": {"pi": list(ac.actor_hidden),
-                                    "qf": list(ac.critic_hidden)},
-                       "n_critics": ac.num_critics, "activation_fn": torch.nn.ReLU},
-        seed=args.seed, device="cpu", verbose=0)
+    model = sb3_td3(ac, tc, env_sb3, args.seed, n_steps=ac.n_step)
     run = make_rollout(env, mlp_act, tc.eval_trials)
     sets = (tc.select_trials or tc.eval_trials) // tc.eval_trials  # as uavjax.train
 
