@@ -950,22 +950,28 @@ def worlds_table(data):
 
 # Depth sensing (issue 26; bench_env.py --modes depth, benchmarks/gpu_depth.sh); add the
 # tiled and GPU JSON as sources (and a depth_env_gpu block) once they are measured.
-@block("depth_env_cpu", f"{RESULTS}/depth_env_cpu.json")
+@block("depth_env_cpu", f"{RESULTS}/depth_env_before_chunks_cpu.json",
+       f"{RESULTS}/depth_env_cpu.json")
 def _depth_env(data):
+    """Depth env steps/s; with several sources (an A/B in one session), a column names
+    each source's commit."""
     rows = []
+    several = len(data) > 1
     for d in data.values():
         for r in d["rows"]:
             if r.get("obs", r["mode"]) != "depth":
                 continue
             tile = r.get("depth_tile", 0)
-            rows.append([f"{tile} × {tile}, {r['depth_tile_capacity']} + "
-                         f"{r['depth_tile_capacity']} a tile" if tile else "off",
-                         r["dynamics"], r["num_envs"], rate(r["env_steps_per_s"]),
-                         rate(r["env_rays_per_s"]), f"{r['ratio']:.2f}",
-                         num(r["env_compile_s"], 1)])
-    return "\n\n".join([table(["tiles", "dynamics", "N", "env steps/s",
-                               "camera rays/s", "env / bare", "compile env (s)"],
-                              rows, "llrrrrr"), captions(data)])
+            rows.append([r["uavjax_commit"]] * several + [
+                f"{tile} × {tile}, {r['depth_tile_capacity']} + "
+                f"{r['depth_tile_capacity']} a tile" if tile else "off",
+                r["dynamics"], r["num_envs"], rate(r["env_steps_per_s"]),
+                rate(r["env_rays_per_s"]), f"{r['ratio']:.2f}",
+                num(r["env_compile_s"], 1)])
+    heads = ["tiles", "dynamics", "N", "env steps/s", "camera rays/s", "env / bare",
+             "compile env (s)"]
+    return "\n\n".join([table(["uavjax"] * several + heads, rows,
+                               "l" * several + "llrrrrr"), captions(data)])
 
 
 if __name__ == "__main__":
