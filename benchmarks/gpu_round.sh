@@ -14,15 +14,15 @@ out=${OUT:?set OUT}
 nvidia-smi -L
 python3 -c "import jax, mujoco; print(jax.__version__, mujoco.__version__, jax.devices())"
 B=benchmarks
-timeout 100 python3 $B/bench_dynamics.py --envs 1,64,4096,65536 \
+timeout 80 python3 $B/bench_dynamics.py --envs 1,64,4096,65536 \
   --out "$out/dynamics_gpu.json" > "$out/dynamics.log" 2>&1
 echo "bench_dynamics rc $?"
-timeout 110 python3 $B/bench_worlds.py --envs 1024,4096,16384 \
+timeout 90 python3 $B/bench_worlds.py --envs 1024,4096,16384 \
   --out "$out/worlds_gpu.json" > "$out/worlds.log" 2>&1
 echo "bench_worlds rc $?"
-timeout 100 python3 $B/bench_multi.py --out "$out/multi_gpu.json" > "$out/multi.log" 2>&1
+timeout 80 python3 $B/bench_multi.py --out "$out/multi_gpu.json" > "$out/multi.log" 2>&1
 echo "bench_multi rc $?"
-timeout 150 python3 $B/bench_env.py --modes depth --dynamics point_mass \
+timeout 120 python3 $B/bench_env.py --modes depth --dynamics point_mass \
   --envs 64,4096,65536 --max-seconds 30 --repeats 3 --breakdown 0 --no-ablations \
   --json "$out/depth_env_gpu.json" --no-merge > "$out/depth_env.log" 2>&1
 echo "bench_env depth rc $?"
