@@ -5,7 +5,7 @@ import math
 
 import numpy as np
 import pytest
-from test_train import TINY, read_jsonl, run_cli
+from test_train import TINY, main_error, read_jsonl
 
 from uavjax.checkpoint import BEST_POLICY, load_policy, save_policy
 from uavjax.cli import train
@@ -44,13 +44,14 @@ def test_policy_file_errors_name_the_file(tmp_path):
         load_policy(tmp_path, _params(np.random.default_rng(0)))
 
 
-def test_select_seed_must_differ_from_eval_seed(tmp_path):
+def test_select_seed_must_differ_from_eval_seed(tmp_path, capsys):
     with pytest.raises(ConfigError, match="select_seed: must differ"):
         run_config(overrides=["train.select_seed=12345"])
     run_config(overrides=["train.select_seed=12345", "train.select_every=0"])
-    r = run_cli(["train.select_seed=12345", "--run-dir", str(tmp_path / "r")])
-    assert r.returncode == 2 and r.stderr.count("\n") == 1
-    assert r.stderr.startswith("error: train.select_seed: must differ")
+    code, err = main_error(["train.select_seed=12345", "--run-dir", str(tmp_path / "r")],
+                           capsys)
+    assert code == 2 and err.count("\n") == 1
+    assert err.startswith("error: train.select_seed: must differ")
 
 
 @pytest.fixture(scope="module")

@@ -21,16 +21,14 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
+from test_train import TINY
 
 from uavjax.dynamics import DynamicsConfig, make_dynamics
 
 pytestmark = pytest.mark.smoke
 
-TINY = ["--num-envs", "4", "--no-progress", "train.chunk_iters=5",
-        "train.warmup_steps=40", "train.eval_trials=2", "train.checkpoint_every=1",
-        "train.select_every=0", "train.buffer_capacity=1000", "train.updates_per_iter=1",
-        "agent.batch_size=16", "agent.actor_hidden=[8,8]", "agent.critic_hidden=[8,8]",
-        "env.max_steps=10"]
+# The training runs use test_train's TINY flags, flag for flag: the same programs, so in
+# a test run whichever of the two files compiles second reads them from the shared cache.
 
 
 def run_module(module, args, cwd):

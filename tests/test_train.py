@@ -25,6 +25,17 @@ def run_cli(args, **kw):
                           capture_output=True, text=True, **kw)
 
 
+def main_error(args, capsys):
+    """``(exit code, stderr)`` of ``train.main(args)`` in this process (argparse's
+    errors exit; the others return): a bad flag costs no interpreter start."""
+    capsys.readouterr()
+    try:
+        code = train.main(args)
+    except SystemExit as e:
+        code = e.code
+    return code, capsys.readouterr().err
+
+
 def read_jsonl(path):
     return [json.loads(x) for x in path.read_text().splitlines()]
 
@@ -43,21 +54,28 @@ TIMING = {"wall_s", "env_steps_per_s", "updates_per_s"}
     (["--avoidance", "oracle"], "--avoidance: 'oracle' is not one of"),
     (["--resume"], "--resume needs --run-dir"),
 ])
-def test_bad_flags_give_one_line_error(args, needle, tmp_path):
-    r = run_cli([*args, "--run-dir", str(tmp_path / "r")] if "--resume" not in args
-                else args, cwd=tmp_path)
-    assert r.returncode == 2, r.stderr
-    lines = [ln for ln in r.stderr.strip().splitlines() if "warp" not in ln]
-    assert len(lines) == 1, r.stderr
+def test_bad_flags_give_one_line_error(args, needle, tmp_path, capsys, monkeypatch):
+    # In this process (test_bad_config_file checks a real ``python -m uavjax.train``'s
+    # whole stderr); from tmp_path, as a relative default run dir would land there.
+    monkeypatch.chdir(tmp_path)
+    code, err = main_error([*args, "--run-dir", str(tmp_path / "r")]
+                           if "--resume" not in args else args, capsys)
+    assert code == 2, err
+    lines = [ln for ln in err.strip().splitlines() if "warp" not in ln]
+    assert len(lines) == 1, err
     assert lines[0].startswith("error:") and needle in lines[0], lines[0]
     assert not (tmp_path / "r").exists() or not any((tmp_path / "r").iterdir())
+    assert not (tmp_path / "runs").exists()
 
 
 def test_bad_config_file(tmp_path):
+    """In a subprocess: the whole stderr of the command is the one error line."""
     cfg = tmp_path / "c.yaml"
     cfg.write_text("trian:\n  seed: 1\n")
     r = run_cli(["--config", str(cfg), "--run-dir", str(tmp_path / "r")])
-    assert r.returncode == 2 and "trian: unknown section" in r.stderr
+    lines = [ln for ln in r.stderr.strip().splitlines() if "warp" not in ln]
+    assert r.returncode == 2 and len(lines) == 1, r.stderr
+    assert lines[0].startswith("error:") and "trian: unknown section" in lines[0]
 
 
 def check_trial_records(records, metrics, *, eval_seed):
