@@ -6,7 +6,7 @@ import pytest
 from uavjax.dynamics import make_dynamics
 from uavjax.env import METRIC_NAMES, make_env
 from uavjax.scenes import scene_from_arrays
-from uavjax.wrappers import batch_env
+from uavjax.wrappers import batch_env, reset_slots_for
 
 
 @pytest.fixture(scope="module")
@@ -181,37 +181,58 @@ def test_out_of_range_and_timeout(open_env):
     assert bool(s.truncated) and not bool(s.done) and int(s.sim.steps) == 5
 
 
-def test_auto_reset_draws_new_targets():
-    env = make_env("urban", max_steps=3)
-    benv = batch_env(env, 4)
-    s = jax.jit(benv.reset)(jax.random.key(0))
+N_RESET = 8  # envs of the auto-reset tests
+
+
+@pytest.fixture(scope="module")
+def reset_env():
+    """``(env, batched(slots) -> (reset, step) jitted, (step, reset) jitted)`` of the
+    auto-reset tests: one env (4-step episodes), each program traced and compiled once.
+    The batch reset (every env from its own key) is the same whatever the slots."""
+    env = make_env("urban", max_steps=4)
+    reset = jax.jit(batch_env(env, N_RESET).reset)
+    steps = {}
+
+    def batched_fns(slots=None):
+        slots = reset_slots_for(N_RESET) if slots is None else slots
+        if slots not in steps:
+            steps[slots] = jax.jit(batch_env(env, N_RESET, reset_slots=slots).step)
+        return reset, steps[slots]
+
+    return env, batched_fns, (jax.jit(env.step), jax.jit(env.reset))
+
+
+def test_auto_reset_draws_new_targets(reset_env):
+    env, batched, _ = reset_env
+    n, horizon = N_RESET, env.config.max_steps
+    reset, step = batched()  # the default reset slots: reset_slots_for(8) = 1 a pass
+    s = reset(jax.random.key(0))
     first = np.asarray(s.sim.target)
-    step = jax.jit(benv.step)
-    for _ in range(3):
-        s = step(s, jnp.zeros((4, 3)))
+    for _ in range(horizon):
+        s = step(s, jnp.zeros((n, 3)))
     assert bool(jnp.all(s.truncated))
     new = np.asarray(s.sim.target)
     assert np.all(np.linalg.norm(new - first, axis=-1) > 1.0)
-    assert len({tuple(t) for t in new.round(3)}) == 4
+    assert len({tuple(t) for t in new.round(3)}) == n
     assert np.all(np.asarray(s.sim.steps) == 0)
     np.testing.assert_allclose(np.asarray(s.info["position"]),
-                               np.broadcast_to(np.asarray(env.scene.start), (4, 3)))
+                               np.broadcast_to(np.asarray(env.scene.start), (n, 3)))
     # The final observation of the finished episode is kept for the replay buffer.
     assert not np.allclose(s.info["final_obs"], s.obs)
 
 
 @pytest.mark.parametrize("slots", [1, 3, 8])
-def test_auto_reset_matches_a_per_env_loop(slots):
-    """Gathered resets (any number of passes) equal resetting each finished env alone."""
-    env = make_env("urban", max_steps=4)
-    n = 8
-    benv = batch_env(env, n, reset_slots=slots)
-    s = jax.jit(benv.reset)(jax.random.key(5))
+def test_auto_reset_matches_a_per_env_loop(slots, reset_env):
+    """Gathered resets (any number of passes) equal resetting each finished env alone.
+    Slots 1: one env a pass (the default for 8 envs); 3: passes that do not divide the
+    finished count; 8: every env in one pass."""
+    env, batched, (one_step, one_reset) = reset_env
+    n = N_RESET
+    reset, step = batched(slots)
+    s = reset(jax.random.key(5))
     # Stagger the episodes so a different subset finishes on each step.
     s = s.replace(sim=s.sim.replace(steps=jnp.arange(n) % 4))
     actions = jax.random.uniform(jax.random.key(6), (6, n, 3), minval=-1, maxval=1)
-    step = jax.jit(benv.step)
-    one_step, one_reset = jax.jit(env.step), jax.jit(env.reset)
     rows = [jax.tree.map(lambda x, i=i: x[i], s) for i in range(n)]
     rows = [r.replace(info={k: v for k, v in r.info.items() if k != "final_obs"})
             for r in rows]
