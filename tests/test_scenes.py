@@ -143,7 +143,8 @@ def test_nearby_keeps_every_obstacle_in_reach(name, preset_scenes):
     pts = jnp.asarray(
         rng.uniform([-600, -600, 0], [600, 600, 60], size=(300, 3)), jnp.float32
     )
-    sub, overflow = jax.vmap(nearby, (None, 0, None, None, None))(s, pts, 30.0, 16, 16)
+    query = jax.jit(jax.vmap(nearby, (None, 0, None, None, None)), static_argnums=(3, 4))
+    sub, overflow = query(s, pts, 30.0, 16, 16)
     assert not bool(jnp.any(overflow))
     full_b = np.asarray(s.box_valid)
     full_c = np.asarray(s.cyl_valid)
