@@ -11,6 +11,7 @@ from uavjax.evaluation import (
     OUTCOMES,
     compare_rows,
     evaluation_set_distance,
+    make_rollout,
     model_row,
     outcome_codes,
     rollout,
@@ -150,11 +151,24 @@ OFFSETS = np.array([[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]) * TARGE
 TRIALS = 12
 
 
+def scripted_act(dive_aside, obs):
+    """Ahead → fly +x; behind → dive; to the side → hover, or dive where ``dive_aside``
+    > 0 (a parameter, not a second policy: both flights share one compiled rollout)."""
+    yaw = jnp.abs(obs[-1])
+    ahead, behind = yaw < 0.25, yaw > 0.75
+    dive = jnp.array([0.0, 0.0, -1.0])
+    aside = jnp.where(dive_aside > 0, dive, jnp.zeros(3))
+    return jnp.where(ahead, jnp.array([1.0, 0.0, 0.0]), jnp.where(behind, dive, aside))
+
+
+HOVER_ASIDE, DIVE_ASIDE = jnp.float32(0.0), jnp.float32(1.0)
+
+
 @pytest.fixture(scope="module")
-def scripted(tmp_path_factory):
-    """``(env, rollout arrays, kind [TRIALS])`` in an empty arena (per-episode scenes,
-    no buildings or trees), each target ``TARGET_AHEAD`` m from the start at its height.
-    """
+def scripted_run(tmp_path_factory):
+    """``(env, run)``: the scripted env in an empty arena (per-episode scenes, no
+    buildings or trees), each target ``TARGET_AHEAD`` m from the start at its height,
+    and its rollout of :func:`scripted_act`, compiled once."""
     # A ``scene=`` keyword override would clash with make_env's first argument, so the
     # scene changes go in a config file.
     empty = tmp_path_factory.mktemp("scene") / "empty.yaml"
@@ -176,17 +190,15 @@ def scripted(tmp_path_factory):
         info = {**s.info, "target": target, "init_distance": dist}
         return s.replace(sim=sim, obs=obs, info=info)
 
-    def act(params, obs):
-        yaw = jnp.abs(obs[-1])
-        ahead, behind = yaw < 0.25, yaw > 0.75
-        return jnp.where(
-            ahead,
-            jnp.array([1.0, 0.0, 0.0]),
-            jnp.where(behind, jnp.array([0.0, 0.0, -1.0]), jnp.zeros(3)),
-        )
-
     env = base._replace(reset=reset)
-    roll = rollout(env, act, None, trials=TRIALS, seed=0)
+    return env, make_rollout(env, scripted_act, TRIALS)
+
+
+@pytest.fixture(scope="module")
+def scripted(scripted_run):
+    """``(env, rollout arrays, kind [TRIALS])``: the scripted flights, hovering aside."""
+    env, run = scripted_run
+    roll = rollout(env, scripted_act, HOVER_ASIDE, trials=TRIALS, seed=0, run=run)
     offset = roll["target"] - roll["positions"][0]
     kind = np.argmin(np.linalg.norm(offset[:, None] - OFFSETS[None], axis=-1), axis=1)
     assert set(kind.tolist()) == {AHEAD, BEHIND, SIDE}  # the seed draws every kind
@@ -260,19 +272,20 @@ def test_rollout_summary(scripted):
     assert m["weighted_ass"] == pytest.approx(np.mean(roll["steps"][kind == AHEAD]))
 
 
-def test_rollout_that_ends_early_matches_stepping_every_step(scripted):
+def test_rollout_that_ends_early_matches_stepping_every_step(scripted_run):
     """All trials end long before the time-out (fly ahead, else dive), so the rollout
     stops early; a plain loop over the batch env's steps for the full ``max_steps``,
     with the outcome codes and the frozen positions kept in NumPy, gives the same."""
     from uavjax.wrappers import batch_env
 
-    env = scripted[0]
+    env, run = scripted_run
 
-    def act(params, obs):
+    def act(params, obs):  # this flight's policy: ahead → +x, else dive
         ahead = jnp.abs(obs[-1]) < 0.25
         return jnp.where(ahead, jnp.array([1.0, 0.0, 0.0]), jnp.array([0.0, 0.0, -1.0]))
 
-    roll = rollout(env, act, None, trials=TRIALS, seed=1)
+    # The same actions as scripted_act diving aside, through the compiled rollout.
+    roll = rollout(env, scripted_act, DIVE_ASIDE, trials=TRIALS, seed=1, run=run)
     horizon = env.config.max_steps
     assert roll["steps"].max() < horizon // 2  # the early exit is exercised
 
