@@ -1,6 +1,3 @@
-import subprocess
-import sys
-
 from uavjax.cli import plot_scene
 
 
@@ -15,13 +12,13 @@ def test_writes_png(tmp_path):
     assert not list(out.parent.glob("*.tmp.png"))
 
 
-def test_cli_bad_scene_one_line_error(tmp_path):
-    r = subprocess.run(
-        [sys.executable, "-m", "uavjax.plot_scene", "--scene", "moon"],
-        capture_output=True,
-        text=True,
-        cwd=tmp_path,
-    )
-    assert r.returncode == 2
-    lines = [ln for ln in r.stderr.splitlines() if ln.startswith("error")]
+def test_cli_bad_scene_one_line_error(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # in this process: argparse's errors exit
+    try:
+        code = plot_scene.main(["--scene", "moon"])
+    except SystemExit as e:
+        code = e.code
+    assert code == 2
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("error")]
     assert lines == [lines[0]] and "unknown preset 'moon'" in lines[0]
+    assert not list(tmp_path.iterdir())  # nothing written
