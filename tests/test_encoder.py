@@ -283,6 +283,7 @@ def test_trainer_finds_the_cached_encoder(saved16, tmp_path, monkeypatch):
     assert make_trainer(cfg).obs_size == 49
 
 
+@pytest.mark.slow  # the only fast-tier depth training (≈ 100 s of CI); .ci/slow runs it
 def test_train_cli_keeps_a_copy_of_the_encoder(saved16, tmp_path):
     """``--encoder DIR``: the run dir holds the encoder it used and config.yaml names it;
     a bad DIR or a sensors run is a one-line error."""
