@@ -11,8 +11,6 @@
 set -u
 . benchmarks/gpu_env.sh
 out=${OUT:?set OUT}
-nvidia-smi -L
-python3 -c "import jax, mujoco; print(jax.__version__, mujoco.__version__, jax.devices())"
 B=benchmarks
 timeout 80 python3 $B/bench_dynamics.py --envs 1,64,4096,65536 \
   --out "$out/dynamics_gpu.json" > "$out/dynamics.log" 2>&1
